@@ -1,0 +1,40 @@
+"""Sole geometry of the humanoid's feet, for contacts, ground alignment and the quality report."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+import torch
+
+from ..character.mjcf import FOOT_BOX_BODIES, foot_box_bounds
+from ..character.rotations import quat_rotate
+from ..character.skeleton import body_index, smpl_skeleton
+
+
+@lru_cache(maxsize=1)
+def _sole_corners() -> tuple[list[int], np.ndarray]:
+    """Body index and the 4 bottom corners (body frame) of each foot box."""
+    bounds = foot_box_bounds(smpl_skeleton())
+    bodies, corners = [], []
+    for name in FOOT_BOX_BODIES:
+        lo, hi = bounds[name]
+        bodies.append(body_index(name))
+        corners.append([[x, y, lo[2]] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])])
+    return bodies, np.asarray(corners)
+
+
+def sole_points(body_pos: torch.Tensor, body_rot: torch.Tensor) -> torch.Tensor:
+    """World positions (..., 4 boxes, 4 corners, 3) of the sole corners; boxes in
+    ``FOOT_BOX_BODIES`` order (L_Ankle, L_Toe, R_Ankle, R_Toe)."""
+    bodies, corners = _sole_corners()
+    c = torch.as_tensor(corners, dtype=body_pos.dtype)
+    pos = body_pos[..., bodies, :].unsqueeze(-2)
+    rot = body_rot[..., bodies, :].unsqueeze(-2).expand(pos.shape[:-2] + (4, 4))
+    return pos + quat_rotate(rot, c.expand(rot.shape[:-1] + (3,)))
+
+
+def foot_sole_heights(body_pos: torch.Tensor, body_rot: torch.Tensor) -> torch.Tensor:
+    """(..., 2): lowest sole point of the left and right foot (foot and toe boxes)."""
+    z = sole_points(body_pos, body_rot)[..., 2].amin(dim=-1)  # (..., 4 boxes)
+    return torch.stack([z[..., 0:2].amin(-1), z[..., 2:4].amin(-1)], dim=-1)

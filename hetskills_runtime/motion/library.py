@@ -1,0 +1,185 @@
+"""A motion library: a folder of clips plus ``manifest.json``, loaded into stacked arrays.
+
+Layout::
+
+    LIBRARY/
+      manifest.json          {"format_version", "fps", "clips": [ClipEntry, ...], "skipped": [...]}
+      clips/<id>.npz         MotionClip files
+
+``MotionLibrary.state(clip_ids, times)`` answers batched queries with linear interpolation
+for positions/velocities/hinges and slerp for rotations, clamping times to each clip.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..character import rotations as R
+from ..character.kinematics import local_rot_to_hinges
+from .clip import MotionClip, derive
+
+MANIFEST_NAME = "manifest.json"
+LIBRARY_FORMAT_VERSION = 1
+
+
+class ClipEntry(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    id: str
+    file: str = Field(description="clip file, relative to the library folder")
+    source: str = Field(description="source file the clip was imported from")
+    dataset: str
+    captions: list[str] = Field(default_factory=list)
+    tags: dict[str, str] = Field(default_factory=dict)
+    split: Literal["train", "test"] = "train"
+    duration: float
+    num_frames: int
+    fps: float
+
+
+class SkippedFile(BaseModel):
+    source: str
+    reason: str
+
+
+class Manifest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    format_version: int = LIBRARY_FORMAT_VERSION
+    fps: float = 30.0
+    clips: list[ClipEntry] = Field(default_factory=list)
+    skipped: list[SkippedFile] = Field(default_factory=list)
+
+    @classmethod
+    def read(cls, folder: str | Path) -> "Manifest":
+        path = Path(folder) / MANIFEST_NAME
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no motion library here (run `hetskills data build`)")
+        try:
+            return cls.model_validate_json(path.read_text())
+        except ValueError as exc:
+            raise ValueError(f"{path}: not a valid library manifest: {exc}") from exc
+
+    def write(self, folder: str | Path) -> None:
+        path = Path(folder) / MANIFEST_NAME
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(self.model_dump(), indent=1))
+        tmp.replace(path)
+
+    def entry(self, clip_id: str) -> ClipEntry:
+        for e in self.clips:
+            if e.id == clip_id:
+                return e
+        close = [e.id for e in self.clips if clip_id.split("_")[0] in e.id][:5]
+        hint = f"; similar ids: {', '.join(close)}" if close else ""
+        raise KeyError(f"unknown clip id '{clip_id}' ({len(self.clips)} clips in the library{hint})")
+
+
+@dataclass
+class MotionState:
+    """A batch of reference states (B = number of queries), torch tensors."""
+
+    root_pos: torch.Tensor  # (B, 3)
+    root_rot: torch.Tensor  # (B, 4)
+    body_pos: torch.Tensor  # (B, 24, 3)
+    body_rot: torch.Tensor  # (B, 24, 4)
+    body_vel: torch.Tensor  # (B, 24, 3)
+    body_angvel: torch.Tensor  # (B, 24, 3)
+    local_rot: torch.Tensor  # (B, 24, 4)
+    hinge_pos: torch.Tensor  # (B, 69)
+    hinge_vel: torch.Tensor  # (B, 69)
+    contacts: torch.Tensor  # (B, 2)
+
+
+_LERP_FIELDS = ("body_pos", "body_vel", "body_angvel", "hinge_vel", "contacts")
+_SLERP_FIELDS = ("body_rot", "local_rot")
+
+
+class MotionLibrary:
+    """Clips of a library folder stacked frame-wise into one tensor per quantity."""
+
+    def __init__(self, folder: str | Path, split: str | None = None, clip_ids: list[str] | None = None, device: str = "cpu"):
+        self.folder = Path(folder)
+        self.manifest = Manifest.read(self.folder)
+        entries = self.manifest.clips
+        if clip_ids is not None:
+            entries = [self.manifest.entry(c) for c in clip_ids]
+        elif split is not None:
+            entries = [e for e in entries if e.split == split]
+        if not entries:
+            raise ValueError(f"{self.folder}: no clips selected (split={split}, clip_ids={clip_ids})")
+        self.entries = entries
+        self.clips = [MotionClip.load(self.folder / e.file) for e in entries]
+        self._stack([derive(c) for c in self.clips], device)
+
+    @classmethod
+    def from_clips(cls, clips: list[MotionClip], device: str = "cpu") -> "MotionLibrary":
+        """An in-memory library (no folder), e.g. for one imported file."""
+        lib = cls.__new__(cls)
+        lib.folder = None
+        lib.entries = [
+            ClipEntry(id=c.name or f"clip{i}", file="", source=c.source, dataset="memory", duration=c.duration, num_frames=c.num_frames, fps=c.fps)
+            for i, c in enumerate(clips)
+        ]
+        lib.manifest = Manifest(clips=lib.entries)
+        lib.clips = clips
+        lib._stack([derive(c) for c in clips], device)
+        return lib
+
+    def _stack(self, frames, device: str) -> None:
+        self.num_frames = torch.tensor([f.body_pos.shape[0] for f in frames], device=device)
+        self.start = torch.cumsum(self.num_frames, 0) - self.num_frames
+        self.fps = torch.tensor([f.fps for f in frames], dtype=torch.float32, device=device)
+        self.durations = (self.num_frames - 1).float() / self.fps
+        names = _LERP_FIELDS + _SLERP_FIELDS + ("hinge_pos",)
+        self._data = {n: torch.from_numpy(np.concatenate([getattr(f, n) for f in frames])).to(device) for n in names}
+        self.ids = [e.id for e in self.entries]
+        self._index = {cid: i for i, cid in enumerate(self.ids)}
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def index_of(self, clip_id: str) -> int:
+        if clip_id not in self._index:
+            return self.ids.index(self.manifest.entry(clip_id).id)  # raises the helpful KeyError
+        return self._index[clip_id]
+
+    def state(self, clip_ids, times) -> MotionState:
+        """Reference state of clip ``clip_ids[b]`` (indices into this library, or ids) at
+        ``times[b]`` seconds (clamped to the clip)."""
+        if isinstance(clip_ids, (list, tuple)) and clip_ids and isinstance(clip_ids[0], str):
+            clip_ids = [self.index_of(c) for c in clip_ids]
+        idx = torch.as_tensor(clip_ids, dtype=torch.long, device=self.start.device).reshape(-1)
+        t = torch.as_tensor(times, dtype=torch.float32, device=self.start.device).reshape(-1)
+        if t.numel() == 1 and idx.numel() > 1:
+            t = t.expand(idx.numel())
+        if t.shape != idx.shape:
+            raise ValueError(f"state(): {idx.numel()} clip ids but {t.numel()} times")
+        if (idx < 0).any() or (idx >= len(self)).any():
+            raise IndexError(f"state(): clip index out of range 0..{len(self) - 1}")
+        t = torch.minimum(t.clamp_min(0.0), self.durations[idx])
+        frame = t * self.fps[idx]
+        f0 = torch.minimum(frame.floor().long(), self.num_frames[idx] - 1)
+        f1 = torch.minimum(f0 + 1, self.num_frames[idx] - 1)
+        w = (frame - f0.float()).clamp(0.0, 1.0)
+        g0, g1 = self.start[idx] + f0, self.start[idx] + f1
+        out = {}
+        for n in _LERP_FIELDS:
+            a, b = self._data[n][g0], self._data[n][g1]
+            ww = w.reshape((-1,) + (1,) * (a.dim() - 1))
+            out[n] = a + (b - a) * ww
+        for n in _SLERP_FIELDS:
+            a, b = self._data[n][g0], self._data[n][g1]
+            out[n] = R.quat_slerp(a, b, w.reshape(-1, 1, 1))
+        # Hinge angles from the interpolated local rotations, so they agree with body_rot.
+        out["hinge_pos"] = local_rot_to_hinges(out["local_rot"])
+        return MotionState(
+            root_pos=out["body_pos"][:, 0], root_rot=out["body_rot"][:, 0], **out
+        )
