@@ -60,3 +60,32 @@ def local_rot_to_hinges(local_rot: Tensor) -> Tensor:
     :func:`hinges_to_local_rot` while each middle (y) angle stays inside (-pi/2, pi/2)."""
     angles = quat_to_euler_xyz(local_rot[..., 1:, :])
     return angles.reshape(angles.shape[:-2] + (-1,))
+
+
+def depth_levels(parents: np.ndarray | list[int]) -> list[list[int]]:
+    """Bodies grouped by tree depth (level 0 holds the root)."""
+    depth = []
+    for i, p in enumerate(parents):
+        depth.append(0 if p < 0 else depth[p] + 1)
+    return [[i for i, d in enumerate(depth) if d == level] for level in range(max(depth) + 1)]
+
+
+def forward_kinematics_matrix(
+    parents: np.ndarray | list[int], offsets: Tensor, root_pos: Tensor, local_mat: Tensor
+) -> tuple[Tensor, Tensor]:
+    """Like :func:`forward_kinematics` with rotation matrices (..., J, 3, 3); processes a
+    whole tree level per step, which makes it the fast path under autograd (IK)."""
+    num = local_mat.shape[-3]
+    pos: list[Tensor | None] = [None] * num
+    rot: list[Tensor | None] = [None] * num
+    pos[0], rot[0] = root_pos, local_mat[..., 0, :, :]
+    offsets = offsets.to(local_mat.dtype)
+    for level in depth_levels(parents)[1:]:
+        par = [int(parents[i]) for i in level]
+        p_rot = torch.stack([rot[p] for p in par], dim=-3)  # (..., L, 3, 3)
+        p_pos = torch.stack([pos[p] for p in par], dim=-2)  # (..., L, 3)
+        new_pos = p_pos + (p_rot @ offsets[level].unsqueeze(-1)).squeeze(-1)
+        new_rot = p_rot @ local_mat[..., level, :, :]
+        for k, i in enumerate(level):
+            pos[i], rot[i] = new_pos[..., k, :], new_rot[..., k, :, :]
+    return torch.stack(pos, dim=-2), torch.stack(rot, dim=-3)

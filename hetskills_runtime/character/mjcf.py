@@ -133,7 +133,7 @@ def humanoid_mjcf(skeleton: Skeleton | None = None, spec: HumanoidSpec | None = 
                 lines.append(f'{pad}  <joint name="{name}_{axis}" axis="{vec}" range="{-rng:.5f} {rng:.5f}"/>')
         for geom in _body_geoms(skel, i, sole_z, rest):
             lines.append(f"{pad}  {geom}")
-        lines.append(f'{pad}  <site name="{name}_site" size="0.01"/>')
+        lines.append(f'{pad}  <site name="{name}_site" size="0.01" group="3"/>')
         for k in skel.children(i):
             emit_body(k, depth + 1)
         lines.append(f"{pad}</body>")
@@ -161,12 +161,13 @@ def humanoid_mjcf(skeleton: Skeleton | None = None, spec: HumanoidSpec | None = 
     <geom density="{spec.density:g}" friction="{_fmt(spec.friction)}" contype="{contype}" conaffinity="1" condim="3" rgba="0.8 0.55 0.4 1"/>
   </default>
   <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.65 0.8" rgb2="0.15 0.17 0.22" width="256" height="256"/>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.22 0.25 0.3" rgb2="0.32 0.35 0.4" width="512" height="512" mark="edge" markrgb="0.5 0.5 0.55"/>
     <material name="grid" texture="grid" texrepeat="1 1" texuniform="true" reflectance="0.05"/>
   </asset>
   <worldbody>
     <light name="sun" pos="0 0 6" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="0 0 0.05" material="grid" contype="1" conaffinity="1"/>
+    <geom name="floor" type="plane" size="0 0 0.05" material="grid" rgba="1 1 1 1" contype="1" conaffinity="1"/>
 {extra}
 {chr(10).join(lines)}
   </worldbody>

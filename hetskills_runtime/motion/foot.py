@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from ..character.mjcf import FOOT_BOX_BODIES, foot_box_bounds
-from ..character.rotations import quat_rotate
+from ..character.rotations import quat_to_matrix
 from ..character.skeleton import body_index, smpl_skeleton
 
 
@@ -27,11 +27,16 @@ def _sole_corners() -> tuple[list[int], np.ndarray]:
 def sole_points(body_pos: torch.Tensor, body_rot: torch.Tensor) -> torch.Tensor:
     """World positions (..., 4 boxes, 4 corners, 3) of the sole corners; boxes in
     ``FOOT_BOX_BODIES`` order (L_Ankle, L_Toe, R_Ankle, R_Toe)."""
+    return sole_points_matrix(body_pos, quat_to_matrix(body_rot))
+
+
+def sole_points_matrix(body_pos: torch.Tensor, body_mat: torch.Tensor) -> torch.Tensor:
+    """:func:`sole_points` with body rotation matrices (..., 24, 3, 3)."""
     bodies, corners = _sole_corners()
-    c = torch.as_tensor(corners, dtype=body_pos.dtype)
-    pos = body_pos[..., bodies, :].unsqueeze(-2)
-    rot = body_rot[..., bodies, :].unsqueeze(-2).expand(pos.shape[:-2] + (4, 4))
-    return pos + quat_rotate(rot, c.expand(rot.shape[:-1] + (3,)))
+    c = torch.as_tensor(corners, dtype=body_pos.dtype)  # (4, 4, 3)
+    pos = body_pos[..., bodies, :].unsqueeze(-2)  # (..., 4, 1, 3)
+    mat = body_mat[..., bodies, :, :].unsqueeze(-3)  # (..., 4, 1, 3, 3)
+    return pos + (mat @ c.unsqueeze(-1)).squeeze(-1)
 
 
 def foot_sole_heights(body_pos: torch.Tensor, body_rot: torch.Tensor) -> torch.Tensor:

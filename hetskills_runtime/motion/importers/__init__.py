@@ -1,0 +1,1 @@
+"""Importers: source motion files -> MotionClip on the SMPL skeleton."""

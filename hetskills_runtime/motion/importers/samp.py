@@ -1,0 +1,84 @@
+"""SAMP motion files (``*.pkl``, MoSh++ SMPL-X fits of the SAMP captures).
+
+A SAMP pkl is a pickled dict with ``pose_est_fullposes`` (T, 165, SMPL-X layout, axis-angle),
+``pose_est_trans`` (T, 3, metres) and ``mocap_framerate``. SAMP's world is Y up, so the
+conversion defaults to ``up="y"``. Older files are Python-2 pickles; they are read with
+``encoding="latin1"`` when the default decoding fails.
+
+Unpickling runs code named by the file, so this loader uses a restricted unpickler that
+only builds what a pickle of numpy arrays needs (ndarrays, dtypes, scalars, dicts); any
+other reference is refused with a :class:`ClipError`.
+"""
+
+from __future__ import annotations
+
+import io
+import pickle
+from pathlib import Path
+
+from ..clip import ClipError, MotionClip
+from .smpl_pose import Up, check_framerate, check_pose_arrays, smpl_pose_to_clip
+
+SAMP_KEYS = ("pose_est_fullposes", "pose_est_trans", "mocap_framerate")
+_EXPECTED = "a SAMP file has pose_est_fullposes, pose_est_trans and mocap_framerate"
+
+_ALLOWED_GLOBALS = {
+    ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy._core.multiarray", "scalar"),
+    ("numpy", "ndarray"),
+    ("numpy", "dtype"),
+    ("collections", "OrderedDict"),
+    ("_codecs", "encode"),  # Python-3 protocol-2 pickles of bytes
+}
+
+
+class _NumpyOnlyUnpickler(pickle.Unpickler):
+    """Unpickler that resolves only the globals in ``_ALLOWED_GLOBALS``."""
+
+    def find_class(self, module: str, name: str) -> object:
+        if module.startswith("numpy.core"):  # pickles written before numpy 2
+            module = "numpy._core" + module[len("numpy.core"):]
+        if (module, name) not in _ALLOWED_GLOBALS:
+            raise pickle.UnpicklingError(f"refers to {module}.{name}, which a pickle of numpy arrays does not need")
+        return super().find_class(module, name)
+
+
+def _unpickle(path: Path) -> object:
+    raw = path.read_bytes()
+    try:
+        return _NumpyOnlyUnpickler(io.BytesIO(raw)).load()
+    except UnicodeDecodeError:  # a Python-2 pickle: str objects hold raw bytes
+        return _NumpyOnlyUnpickler(io.BytesIO(raw), encoding="latin1").load()
+
+
+def _read_dict(path: Path) -> dict:
+    try:
+        data = _unpickle(path)
+    except OSError as exc:
+        raise ClipError(f"{path}: cannot read ({exc})") from None
+    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError) as exc:
+        raise ClipError(f"{path}: not a readable SAMP pickle ({exc})") from None
+    if not isinstance(data, dict):
+        raise ClipError(f"{path}: holds a {type(data).__name__}, not the dict of a SAMP file ({_EXPECTED})")
+    return data
+
+
+def load_samp(path: str | Path, *, up: Up = "y") -> MotionClip:
+    """One SAMP pkl as a project clip at its own frame rate (SMPL-X hands, jaw, eyes dropped).
+
+    ``up`` is the source world's up axis (SAMP: Y). The clip is named after the file stem;
+    its ``source`` is the path. Errors are :class:`ClipError` naming the file and problem.
+    """
+    path = Path(path)
+    data = _read_dict(path)
+    missing = [f"'{k}'" for k in SAMP_KEYS if k not in data]
+    if missing:
+        raise ClipError(f"{path}: missing {' and '.join(missing)} ({_EXPECTED})")
+    fps = check_framerate(str(path), "mocap_framerate", data["mocap_framerate"])
+    poses, trans = check_pose_arrays(
+        str(path), data["pose_est_fullposes"], data["pose_est_trans"],
+        poses_key="pose_est_fullposes", trans_key="pose_est_trans",
+    )
+    clip = smpl_pose_to_clip(poses, trans, fps, up=up, name=path.stem, source=str(path))
+    clip.meta["format"] = "samp"
+    return clip

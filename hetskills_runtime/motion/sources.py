@@ -1,0 +1,155 @@
+"""Finding source motion files under a data root and describing each as a library clip.
+
+Known layouts (see ``shared/data/README.md``): ``bandai-namco-1/``, ``bandai-namco-2-subset/``
+(BVH + a label JSON beside each file), ``deepmimic/`` (``motions/*.txt`` +
+``characters/humanoid3d.txt``), ``cmu-sample/`` (CMU BVH). Any other ``*.bvh`` under the root
+is imported with the joint-map preset its joint names match, any other ``*.npz`` as AMASS.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .captions import make_captions
+
+BANDAI_1 = "bandai-namco-1"
+BANDAI_2 = "bandai-namco-2-subset"
+DEEPMIMIC = "deepmimic"
+CMU = "cmu-sample"
+DEEPMIMIC_TEST = ("jog", "dance_b", "getup_faceup")
+BANDAI_1_TEST_FRACTION = 0.1
+
+
+@dataclass
+class SourceFile:
+    path: Path
+    dataset: str
+    kind: str  # "bvh" | "deepmimic" | "amass"
+    clip_id: str
+    preset: str | None = None
+    unit_scale: float = 0.01
+    tags: dict[str, str] = field(default_factory=dict)
+    captions: list[str] = field(default_factory=list)
+    split: str = "train"
+    character: Path | None = None  # DeepMimic character file
+
+
+def file_digest(path: Path) -> str:
+    return hashlib.sha1(path.read_bytes()).hexdigest()
+
+
+def _labels(folder: Path) -> tuple[list[str], list[str]]:
+    def read(name: str) -> list[str]:
+        lines = (folder / "cfg" / name).read_text().split()
+        return [line.split("_", 1)[1] for line in lines]
+
+    return read("content_label.txt"), read("style_label.txt")
+
+
+def _bandai(root: Path, folder_name: str, prefix: str) -> list[SourceFile]:
+    folder = root / folder_name
+    contents, styles = _labels(folder)
+    out = []
+    for bvh in sorted((folder / "data").glob("*.bvh")):
+        # dataset-1_walk-back_tired_001 -> content, style, take; the label JSON wins.
+        parts = bvh.stem.split("_")
+        if len(parts) != 4:
+            continue  # not a dataset file name; picked up by the generic BVH pass
+        _, content, style, take = parts
+        label_file = bvh.with_suffix(".json")
+        if label_file.is_file():
+            try:
+                label = json.loads(label_file.read_text())
+                content, style = contents[label["content"]], styles[label["style"]]
+            except (ValueError, KeyError, IndexError):
+                pass  # fall back to the file name's labels
+        clip_id = f"{prefix}_{content}_{style}_{take}"
+        out.append(
+            SourceFile(
+                bvh, folder_name, "bvh", clip_id, "bandai_namco", 0.01,
+                {"content": content, "style": style, "take": take},
+                make_captions(clip_id, content, style),
+            )
+        )
+    return out
+
+
+def _deepmimic(root: Path) -> list[SourceFile]:
+    folder = root / DEEPMIMIC
+    character = folder / "characters" / "humanoid3d.txt"
+    out = []
+    for txt in sorted((folder / "motions").glob("*.txt")):
+        content = txt.stem.removeprefix("humanoid3d_")
+        clip_id = f"dm_{content}"
+        out.append(
+            SourceFile(
+                txt, DEEPMIMIC, "deepmimic", clip_id, "deepmimic", 1.0, {"content": content},
+                make_captions(clip_id, content), "test" if content in DEEPMIMIC_TEST else "train", character,
+            )
+        )
+    return out
+
+
+def _cmu(root: Path) -> list[SourceFile]:
+    out = []
+    for bvh in sorted((root / CMU).glob("*.bvh")):
+        content = bvh.stem
+        clip_id = f"cmu_{content}"
+        captions = make_captions(clip_id, content) if content in _known_contents() else [f"a person does {content.replace('_', ' ')}"]
+        # CMU BVH units: the skeleton is scaled to SMPL size anyway; 0.0564 m/unit is the usual factor.
+        out.append(SourceFile(bvh, CMU, "bvh", clip_id, "cmu", 0.0564, {"content": content}, captions))
+    return out
+
+
+def _known_contents() -> set[str]:
+    from .captions import CONTENT_PHRASES
+
+    return set(CONTENT_PHRASES)
+
+
+def _generic(root: Path, known: set[Path]) -> list[SourceFile]:
+    out = []
+    for path in sorted(root.rglob("*")):
+        if path in known or not path.is_file() or any(p.name.startswith(".") for p in path.parents):
+            continue
+        if path.suffix.lower() == ".bvh":
+            kind = "bvh"
+        elif path.suffix.lower() == ".npz" and path.parent.name != "smpl-skeleton":
+            kind = "amass"
+        else:
+            continue
+        name = path.relative_to(root).with_suffix("").as_posix().replace("/", "_").replace(" ", "_")
+        out.append(SourceFile(path, "other", kind, f"src_{name}", None, 0.01, {"content": path.stem}, [f"a person does {path.stem.replace('_', ' ')}"]))
+    return out
+
+
+def assign_bandai_1_test(files: list[SourceFile]) -> None:
+    """A fixed 10% of dataset 1: the clips with the smallest sha1(clip id)."""
+    pool = sorted((f for f in files if f.dataset == BANDAI_1), key=lambda f: hashlib.sha1(f.clip_id.encode()).hexdigest())
+    for f in pool[: round(BANDAI_1_TEST_FRACTION * len(pool))]:
+        f.split = "test"
+
+
+def discover(root: str | Path) -> list[SourceFile]:
+    """Every importable source file under ``root``, with ids, captions and the fixed split."""
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: source data folder not found")
+    files: list[SourceFile] = []
+    if (root / BANDAI_1 / "data").is_dir():
+        files += _bandai(root, BANDAI_1, "bn1")
+    if (root / BANDAI_2 / "data").is_dir():
+        part = _bandai(root, BANDAI_2, "bn2")
+        for f in part:
+            f.split = "test" if f.tags["take"] == "005" else "train"
+        files += part
+    if (root / DEEPMIMIC / "motions").is_dir():
+        files += _deepmimic(root)
+    if (root / CMU).is_dir():
+        files += _cmu(root)
+    assign_bandai_1_test(files)
+    files += _generic(root, {f.path for f in files} | {f.character for f in files if f.character})
+    return files
