@@ -45,7 +45,7 @@ class MotionClip:
             raise ClipError(f"clip '{self.name}': local_rot must be ({t}, {NUM_BODIES}, 4), got {self.local_rot.shape}")
         if t < 2:
             raise ClipError(f"clip '{self.name}': needs at least 2 frames, got {t}")
-        if not (self.fps > 0):
+        if not (np.isfinite(self.fps) and self.fps > 0):
             raise ClipError(f"clip '{self.name}': fps must be positive, got {self.fps}")
         if not (np.isfinite(self.root_pos).all() and np.isfinite(self.local_rot).all()):
             raise ClipError(f"clip '{self.name}': contains NaN or infinite values")

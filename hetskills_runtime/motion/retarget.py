@@ -84,6 +84,7 @@ class RetargetConfig:
     iterations_position: int = 30
     iterations_full: int = 60
     learning_rate: float = 0.02
+    adam_beta2: float = 0.99
     w_orientation: float = 0.005
     w_floor: float = 10.0
     w_contact: float = 1.0
@@ -104,6 +105,7 @@ class RetargetResult:
     smpl_rotations: Tensor  # (T, 24, 3, 3)
     lift: float  # metres added to the source's height to meet the floor
     source_contacts: Tensor  # (T, 2) planted flags of the source's left/right foot
+    source_joint_names: list[str]  # the source joint of each mapped body
 
 
 def _bone_pairs(skel: Skeleton, bodies: list[int]) -> list[tuple[int, int]]:
@@ -316,7 +318,7 @@ def retarget(source: SourceMotion, jmap: JointMap, cfg: RetargetConfig | None = 
 
     def optimizer(lr: float) -> torch.optim.Adam:
         # Rotations move in 6D units, the root and lift in metres: a centimetre-scale step for those.
-        return torch.optim.Adam([{"params": [local6], "lr": lr}, {"params": [root, lift], "lr": lr * 0.1}])
+        return torch.optim.Adam([{"params": [local6], "lr": lr}, {"params": [root, lift], "lr": lr * 0.1}], betas=(0.9, cfg.adam_beta2))
 
     opt = optimizer(cfg.learning_rate)
     for _ in range(cfg.iterations_position):
@@ -360,7 +362,7 @@ def retarget(source: SourceMotion, jmap: JointMap, cfg: RetargetConfig | None = 
         pos, rot = fk()
         local = R.quat_positive_w(R.rot6d_to_quat(local6))
         clip = MotionClip(source.fps, root.numpy(), local.numpy(), source.name, source.path, dict(source.meta))
-        return RetargetResult(clip, scale, lifted(), bodies, pos, rot, float(lift), cmask.bool())
+        return RetargetResult(clip, scale, lifted(), bodies, pos, rot, float(lift), cmask.bool(), [source.joint_names[i] for i in src_idx])
 
 
 __all__ = ["JointMap", "JointMapError", "RetargetConfig", "RetargetResult", "SourceMotion", "proportioned_targets", "retarget", "source_scale"]

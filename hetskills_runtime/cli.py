@@ -1,0 +1,194 @@
+"""The ``hetskills`` command line."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="HetSkills: composable physics-based character skills.")
+data_app = typer.Typer(no_args_is_help=True, help="Motion data: build the library, check retargeting, render clips.")
+app.add_typer(data_app, name="data")
+console = Console()
+err_console = Console(stderr=True)
+
+LibraryOption = typer.Option(None, "--library", help="library folder (default: $HETSKILLS_LIBRARY or .cache/library)")
+
+
+def fail(message: str, code: int = 2) -> None:
+    """One line on stderr, no traceback."""
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    raise typer.Exit(code)
+
+
+def _library_dir(library: Optional[Path]) -> Path:
+    from .motion.build import default_library_dir
+
+    return library or default_library_dir()
+
+
+def _source_dir(source: Optional[Path]) -> Path:
+    from .character.skeleton import default_data_root
+
+    found = source or default_data_root()
+    if found is None:
+        fail("no source data found: pass --source PATH (a folder like shared/data) or set HETSKILLS_DATA")
+    return found
+
+
+@data_app.command("build")
+def data_build(
+    source: Optional[Path] = typer.Option(None, "--source", help="source data folder (default: shared/data, auto-detected)"),
+    library: Optional[Path] = LibraryOption,
+    workers: int = typer.Option(2, "--workers", min=1, help="worker processes"),
+    only: Optional[list[str]] = typer.Option(None, "--only", help="build only these clip ids or id prefixes"),
+    keep_going: bool = typer.Option(False, "--keep-going", help="exit 0 even when some files were skipped"),
+) -> None:
+    """Import and retarget every source file into the library (reuses what is built)."""
+    from .motion.build import BuildConfig, build_library
+
+    lib = _library_dir(library)
+    src = _source_dir(source)
+    console.print(f"building [bold]{lib}[/] from {src}")
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=console, transient=False) as bar:
+        task = bar.add_task("importing", total=None)
+
+        def on_progress(clip_id: str, done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total, description=f"importing {clip_id[:28]:<28}")
+
+        try:
+            summary = build_library(BuildConfig(src, lib, workers=workers, only=only), on_progress)
+        except FileNotFoundError as exc:
+            fail(str(exc))
+    _print_build_summary(summary)
+    if summary.skipped and not keep_going:
+        raise typer.Exit(1)
+
+
+def _print_build_summary(summary) -> None:
+    per_split = {s: sum(1 for e in summary.entries if e.split == s) for s in ("train", "test")}
+    console.print(
+        f"[bold]{len(summary.entries)} clips[/] ({per_split['train']} train, {per_split['test']} test), "
+        f"{summary.minutes_of_motion:.1f} minutes of motion; built {len(summary.built)}, reused {len(summary.reused)}, "
+        f"skipped {len(summary.skipped)}; {summary.seconds:.0f} s"
+    )
+    table = Table(title="clips per content", show_edge=False)
+    table.add_column("content")
+    table.add_column("clips", justify="right")
+    for content, count in sorted(summary.clips_per_content().items()):
+        table.add_row(content, str(count))
+    console.print(table)
+    for s in summary.skipped:
+        err_console.print(f"skipped {s.source}: {s.reason}", highlight=False, soft_wrap=True)
+
+
+@data_app.command("check")
+def data_check(library: Optional[Path] = LibraryOption) -> None:
+    """Retargeting quality per dataset: joint error, foot sliding, penetration, floating."""
+    import numpy as np
+
+    from .motion.library import Manifest
+    from .motion.quality import RECORD_DIR, TARGET_MEAN_ERROR_CM, TARGET_PENETRATION_CM, summarize
+
+    lib = _library_dir(library)
+    try:
+        manifest = Manifest.read(lib)
+    except (FileNotFoundError, ValueError) as exc:
+        fail(str(exc))
+    groups: dict[str, list] = {}
+    for e in manifest.clips:
+        path = lib / RECORD_DIR / f"{e.id}.npz"
+        if path.is_file():
+            with np.load(path) as rec:
+                groups.setdefault(e.dataset, []).append({k: rec[k] for k in rec.files})
+    if not groups:
+        fail(f"{lib}: no retargeting records (only BVH and DeepMimic imports are retargeted)")
+    table = Table(title="retargeting quality (cm)")
+    for col in ("dataset", "clips", "joint err mean", "p95", "target", "uniform-scale mean", "slide cm/frame", "penetration mean", "max", "floating mean"):
+        table.add_column(col, justify="right" if col != "dataset" else "left")
+    ok = True
+    for dataset, records in sorted(groups.items()):
+        q = summarize(dataset, records)
+        target = TARGET_MEAN_ERROR_CM.get(dataset)
+        met = (target is None or q.mean_error_cm <= target) and q.penetration_mean_cm <= TARGET_PENETRATION_CM
+        ok &= met
+        mark = "" if target is None else (f"<= {target:g} " + ("[green]ok[/]" if met else "[red]missed[/]"))
+        table.add_row(
+            dataset, str(q.clips), f"{q.mean_error_cm:.2f}", f"{q.p95_error_cm:.2f}", mark, f"{q.mean_error_uniform_cm:.2f}",
+            f"{q.slide_cm_per_frame:.2f}", f"{q.penetration_mean_cm:.2f}", f"{q.penetration_max_cm:.2f}", f"{q.floating_mean_cm:.2f}",
+        )
+    console.print(table)
+    console.print(
+        "joint err: against the source re-proportioned to SMPL bone lengths; uniform-scale: against the source scaled by one factor. "
+        f"Targets: mean joint error as listed, mean penetration <= {TARGET_PENETRATION_CM:g} cm.",
+        highlight=False,
+    )
+    if not ok:
+        raise typer.Exit(1)
+
+
+@data_app.command("list")
+def data_list(library: Optional[Path] = LibraryOption, split: Optional[str] = typer.Option(None, "--split")) -> None:
+    """Clips of the library: id, split, duration, first caption."""
+    from .motion.library import Manifest
+
+    try:
+        manifest = Manifest.read(_library_dir(library))
+    except (FileNotFoundError, ValueError) as exc:
+        fail(str(exc))
+    table = Table(show_edge=False)
+    for col in ("id", "split", "seconds", "caption"):
+        table.add_column(col)
+    for e in manifest.clips:
+        if split is None or e.split == split:
+            table.add_row(e.id, e.split, f"{e.duration:.1f}", e.captions[0] if e.captions else "")
+    console.print(table)
+
+
+@data_app.command("render")
+def data_render(
+    clip_id: str = typer.Argument(..., help="clip id (see `hetskills data list`)"),
+    out: Path = typer.Option(..., "--out", help="MP4 to write"),
+    compare: bool = typer.Option(False, "--compare", help="draw the source skeleton beside the retargeted humanoid"),
+    library: Optional[Path] = LibraryOption,
+    width: int = typer.Option(640, "--width"),
+    height: int = typer.Option(480, "--height"),
+) -> None:
+    """Render a library clip kinematically to MP4."""
+    from .motion.render import render_library_clip
+
+    try:
+        path = render_library_clip(_library_dir(library), clip_id, out, compare=compare, width=width, height=height)
+    except (FileNotFoundError, KeyError, ValueError) as exc:
+        fail(str(exc).strip("'\""))
+    console.print(f"wrote {path}")
+
+
+@app.command("demo")
+def demo(
+    clip_id: str = typer.Option("bn1_walk_normal_001", "--clip", help="clip to render"),
+    out: Path = typer.Option(Path("out/demo.mp4"), "--out"),
+    library: Optional[Path] = LibraryOption,
+    workers: int = typer.Option(2, "--workers", min=1),
+) -> None:
+    """The main job on the embedded default: build the starter library, then render one clip."""
+    data_build(source=None, library=library, workers=workers, only=None, keep_going=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    data_render(clip_id=clip_id, out=out, compare=True, library=library, width=640, height=480)
+
+
+def main() -> None:  # pragma: no cover
+    app(prog_name="hetskills")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

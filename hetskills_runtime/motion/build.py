@@ -1,0 +1,205 @@
+"""Building a motion library from a folder of source files (``hetskills data build``).
+
+Each source file is imported, retargeted to SMPL (BVH and DeepMimic), measured
+(:mod:`.quality`), resampled to the library rate and written as ``clips/<id>.npz`` with its
+record ``retarget/<id>.npz``. Files run in worker processes, one torch thread each. The
+manifest is rewritten after every finished clip, so an interrupted build keeps its work;
+a second build reuses every clip whose source digest and importer version are unchanged.
+A file that cannot be imported is skipped with a one-line reason.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from .clip import ClipError
+from .library import ClipEntry, Manifest, SkippedFile
+from .quality import RECORD_DIR, quality_record, save_record
+from .retarget import JointMapError, RetargetConfig
+from .sources import SourceFile, discover, file_digest
+
+# Bump when importing or retargeting changes what a clip file contains.
+IMPORTER_VERSION = 1
+CLIP_DIR = "clips"
+
+
+@dataclass
+class BuildConfig:
+    source: Path
+    library: Path
+    fps: float = 30.0
+    workers: int = 2
+    retarget: RetargetConfig = field(default_factory=RetargetConfig)
+    only: list[str] | None = None  # clip ids (or id prefixes) to build, default all
+
+
+@dataclass
+class BuildSummary:
+    library: Path
+    built: list[str]
+    reused: list[str]
+    skipped: list[SkippedFile]
+    entries: list[ClipEntry]
+    seconds: float
+
+    @property
+    def minutes_of_motion(self) -> float:
+        return sum(e.duration for e in self.entries) / 60.0
+
+    def clips_per_content(self) -> Counter:
+        return Counter(e.tags.get("content", "?") for e in self.entries)
+
+
+IMPORT_ERRORS = (ClipError, JointMapError, ValueError, KeyError, OSError)
+
+
+def load_source(sf: SourceFile):
+    """The file as a SourceMotion (needs retargeting) or a MotionClip (already SMPL)."""
+    from .importers.bvh import bvh_source, parse_bvh
+    from .importers.deepmimic import deepmimic_source
+
+    if sf.kind == "bvh":
+        return bvh_source(parse_bvh(sf.path), unit_scale=sf.unit_scale, name=sf.clip_id, meta=dict(sf.tags))
+    if sf.kind == "deepmimic":
+        return deepmimic_source(sf.path, sf.character, meta=dict(sf.tags))
+    if sf.kind == "amass":
+        from .importers.amass import load_amass
+
+        return load_amass(sf.path)
+    raise ValueError(f"{sf.path}: unknown source kind '{sf.kind}'")
+
+
+def _joint_map(sf: SourceFile, joint_names: list[str]):
+    from .presets import detect_preset, preset
+
+    if sf.preset:
+        return preset(sf.preset)
+    found = detect_preset(joint_names)
+    if found is None:
+        raise JointMapError(
+            f"{sf.path}: no joint-map preset matches this skeleton's joints ({', '.join(joint_names)}); "
+            "give one with --joint-map FILE.yaml mapping SMPL bodies to these joints, e.g. '{Pelvis: Hips, L_Hip: LeftUpLeg, ...}'"
+        )
+    return found
+
+
+def import_file(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) -> ClipEntry:
+    """Imports one file into ``library``; raises one of IMPORT_ERRORS on bad input."""
+    import torch
+
+    from .retarget import SourceMotion, retarget
+
+    torch.set_num_threads(1)
+    loaded = load_source(sf)
+    record_path = library / RECORD_DIR / f"{sf.clip_id}.npz"
+    if isinstance(loaded, SourceMotion):
+        result = retarget(loaded, _joint_map(sf, loaded.joint_names), cfg)
+        save_record(record_path, quality_record(result, loaded))
+        clip = result.clip
+    else:
+        clip = loaded
+        record_path.unlink(missing_ok=True)
+    clip.name, clip.source = sf.clip_id, str(sf.path)
+    clip = clip.resample(fps)
+    clip.save(library / CLIP_DIR / f"{sf.clip_id}.npz")
+    return ClipEntry(
+        id=sf.clip_id, file=f"{CLIP_DIR}/{sf.clip_id}.npz", source=str(sf.path), dataset=sf.dataset,
+        captions=sf.captions, tags=dict(sf.tags, source_sha1=file_digest(sf.path), importer_version=str(IMPORTER_VERSION)),
+        split=sf.split, duration=clip.duration, num_frames=clip.num_frames, fps=clip.fps,
+    )
+
+
+def _worker(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) -> tuple[ClipEntry | None, str | None]:
+    try:
+        return import_file(sf, library, fps, cfg), None
+    except IMPORT_ERRORS as exc:
+        return None, str(exc).splitlines()[0]
+
+
+def _reusable(entry: ClipEntry | None, sf: SourceFile, library: Path, fps: float) -> bool:
+    return (
+        entry is not None
+        and entry.tags.get("importer_version") == str(IMPORTER_VERSION)
+        and abs(entry.fps - fps) < 1e-6
+        and (library / entry.file).is_file()
+        and entry.tags.get("source_sha1") == file_digest(sf.path)
+    )
+
+
+def build_library(cfg: BuildConfig, progress: Callable[[str, int, int], None] | None = None) -> BuildSummary:
+    start = time.time()
+    library = Path(cfg.library)
+    (library / CLIP_DIR).mkdir(parents=True, exist_ok=True)
+    (library / RECORD_DIR).mkdir(parents=True, exist_ok=True)
+    files = discover(cfg.source)
+    if cfg.only:
+        files = [f for f in files if any(f.clip_id == o or f.clip_id.startswith(o) for o in cfg.only)]
+    if not files:
+        raise FileNotFoundError(f"{cfg.source}: no importable motion files found")
+    try:
+        old = {e.id: e for e in Manifest.read(library).clips}
+    except (FileNotFoundError, ValueError):
+        old = {}
+    entries: dict[str, ClipEntry] = {}
+    reused, todo = [], []
+    for sf in files:
+        entry = old.get(sf.clip_id)
+        if _reusable(entry, sf, library, cfg.fps):
+            # Labels, captions and split come from the current discovery, not the old manifest.
+            entries[sf.clip_id] = entry.model_copy(update={"captions": sf.captions, "split": sf.split, "dataset": sf.dataset})
+            reused.append(sf.clip_id)
+        else:
+            todo.append(sf)
+    skipped: list[SkippedFile] = []
+    built: list[str] = []
+    order = {sf.clip_id: i for i, sf in enumerate(files)}
+
+    def write_manifest() -> None:
+        ordered = sorted(entries.values(), key=lambda e: order.get(e.id, len(order)))
+        Manifest(fps=cfg.fps, clips=ordered, skipped=skipped).write(library)
+
+    done = len(reused)
+    if progress:
+        progress("", done, len(files))
+    workers = max(1, min(cfg.workers, len(todo)))
+    if todo and workers == 1:
+        results = ((sf, _worker(sf, library, cfg.fps, cfg.retarget)) for sf in todo)
+        _collect(results, entries, built, skipped, write_manifest, progress, done, len(files))
+    elif todo:
+        with ProcessPoolExecutor(workers) as pool:
+            futures = {pool.submit(_worker, sf, library, cfg.fps, cfg.retarget): sf for sf in todo}
+            results = ((futures[f], f.result()) for f in as_completed(futures))
+            _collect(results, entries, built, skipped, write_manifest, progress, done, len(files))
+    write_manifest()
+    ordered = sorted(entries.values(), key=lambda e: order.get(e.id, len(order)))
+    return BuildSummary(library, built, reused, skipped, ordered, time.time() - start)
+
+
+def _collect(results, entries, built, skipped, write_manifest, progress, done, total) -> None:
+    for sf, (entry, error) in results:
+        if entry is not None:
+            entries[entry.id] = entry
+            built.append(entry.id)
+        else:
+            skipped.append(SkippedFile(source=str(sf.path), reason=error or "unknown error"))
+        write_manifest()
+        done += 1
+        if progress:
+            progress(sf.clip_id, done, total)
+
+
+def default_library_dir() -> Path:
+    """``$HETSKILLS_LIBRARY``, else ``.cache/library`` in the source checkout, else ``~/.cache/hetskills/library``."""
+    env = os.environ.get("HETSKILLS_LIBRARY")
+    if env:
+        return Path(env)
+    repo = Path(__file__).resolve().parents[2]
+    if (repo / "pyproject.toml").is_file():
+        return repo / ".cache" / "library"
+    return Path.home() / ".cache" / "hetskills" / "library"
