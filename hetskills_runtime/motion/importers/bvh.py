@@ -163,8 +163,10 @@ def parse_bvh(path: str | Path) -> BvhMotion:
             continue
         values = line.split()
         if len(values) != total:
+            last = not any(rest.strip() for rest in lines[k - motion_line + 1 :])
+            hint = " (the file ends mid-frame: truncated?)" if last and len(values) < total else ""
             raise BvhError(
-                f"{path}:{k}: frame {len(rows) + 1} has {len(values)} values but the hierarchy declares {total} channels"
+                f"{path}:{k}: frame {len(rows) + 1} has {len(values)} values but the hierarchy declares {total} channels{hint}"
             )
         try:
             rows.append([float(v) for v in values])
