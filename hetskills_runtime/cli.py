@@ -51,13 +51,23 @@ def data_build(
     workers: int = typer.Option(2, "--workers", min=1, help="worker processes"),
     only: Optional[list[str]] = typer.Option(None, "--only", help="build only these clip ids or id prefixes"),
     keep_going: bool = typer.Option(False, "--keep-going", help="exit 0 even when some files were skipped"),
+    amass: Optional[Path] = typer.Option(None, "--amass", help="AMASS folder (npz files) to import, or the root --humanml3d refers to"),
+    samp: Optional[Path] = typer.Option(None, "--samp", help="SAMP folder (pkl files) to import"),
+    humanml3d: Optional[Path] = typer.Option(None, "--humanml3d", help="HumanML3D folder (index.csv, texts/): import its captioned cuts of --amass"),
+    joint_map: Optional[Path] = typer.Option(None, "--joint-map", help="YAML {SMPL body: source joint} for BVH files no preset matches"),
 ) -> None:
     """Import and retarget every source file into the library (reuses what is built)."""
     from .motion.build import BuildConfig, build_library
+    from .motion.sources import user_sources
 
     lib = _library_dir(library)
-    src = _source_dir(source)
-    console.print(f"building [bold]{lib}[/] from {src}")
+    user = amass is not None or samp is not None or humanml3d is not None
+    src = source if (source is not None or user) else _source_dir(None)
+    try:
+        extra = user_sources(amass, samp, humanml3d)
+    except (ValueError, FileNotFoundError) as exc:
+        fail(str(exc))
+    console.print(f"building [bold]{lib}[/] from {', '.join(str(p) for p in (src, amass, samp, humanml3d) if p is not None)}")
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
     with Progress(*columns, console=console, transient=False) as bar:
         task = bar.add_task("importing", total=None)
@@ -66,7 +76,7 @@ def data_build(
             bar.update(task, completed=done, total=total, description=f"importing {clip_id[:28]:<28}")
 
         try:
-            summary = build_library(BuildConfig(src, lib, workers=workers, only=only), on_progress)
+            summary = build_library(BuildConfig(src, lib, workers=workers, only=only, extra=extra, joint_map=joint_map), on_progress)
         except FileNotFoundError as exc:
             fail(str(exc))
     _print_build_summary(summary)
@@ -181,7 +191,7 @@ def demo(
     workers: int = typer.Option(2, "--workers", min=1),
 ) -> None:
     """The main job on the embedded default: build the starter library, then render one clip."""
-    data_build(source=None, library=library, workers=workers, only=None, keep_going=True)
+    data_build(source=None, library=library, workers=workers, only=None, keep_going=True, amass=None, samp=None, humanml3d=None, joint_map=None)
     out.parent.mkdir(parents=True, exist_ok=True)
     data_render(clip_id=clip_id, out=out, compare=True, library=library, width=640, height=480)
 

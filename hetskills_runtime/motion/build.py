@@ -31,12 +31,14 @@ CLIP_DIR = "clips"
 
 @dataclass
 class BuildConfig:
-    source: Path
+    source: Path | None
     library: Path
     fps: float = 30.0
     workers: int = 2
     retarget: RetargetConfig = field(default_factory=RetargetConfig)
     only: list[str] | None = None  # clip ids (or id prefixes) to build, default all
+    extra: list[SourceFile] = field(default_factory=list)  # user sources (AMASS, SAMP, HumanML3D)
+    joint_map: Path | None = None  # YAML joint map for BVH files that match no preset
 
 
 @dataclass
@@ -72,6 +74,21 @@ def load_source(sf: SourceFile):
         from .importers.amass import load_amass
 
         return load_amass(sf.path)
+    if sf.kind == "samp":
+        from .importers.samp import load_samp
+
+        return load_samp(sf.path)
+    if sf.kind == "humanml3d":
+        from .importers.amass import load_amass
+        from .importers.humanml3d import _import_row
+
+        row, name, mirror, root = sf.humanml3d
+        item = _import_row(row, name, mirror, root, sf.path.parent, lambda _: load_amass(sf.path))
+        if isinstance(item, str):
+            raise ClipError(f"{root / 'index.csv'}: line {row.line}: {item}")
+        sf.captions = [c.text for c in item.captions]
+        sf.caption_spans = [[c.start, c.end] for c in item.captions]
+        return item.clip
     raise ValueError(f"{sf.path}: unknown source kind '{sf.kind}'")
 
 
@@ -80,6 +97,10 @@ def _joint_map(sf: SourceFile, joint_names: list[str]):
 
     if sf.preset:
         return preset(sf.preset)
+    if sf.joint_map is not None:
+        from .presets import load_joint_map
+
+        return load_joint_map(sf.joint_map)
     found = detect_preset(joint_names)
     if found is None:
         raise JointMapError(
@@ -110,7 +131,7 @@ def import_file(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) 
     clip.save(library / CLIP_DIR / f"{sf.clip_id}.npz")
     return ClipEntry(
         id=sf.clip_id, file=f"{CLIP_DIR}/{sf.clip_id}.npz", source=str(sf.path), dataset=sf.dataset,
-        captions=sf.captions, tags=dict(sf.tags, source_sha1=file_digest(sf.path), importer_version=str(IMPORTER_VERSION)),
+        captions=sf.captions, caption_spans=sf.caption_spans, tags=dict(sf.tags, source_sha1=file_digest(sf.path), importer_version=str(IMPORTER_VERSION)),
         split=sf.split, duration=clip.duration, num_frames=clip.num_frames, fps=clip.fps,
     )
 
@@ -137,7 +158,11 @@ def build_library(cfg: BuildConfig, progress: Callable[[str, int, int], None] | 
     library = Path(cfg.library)
     (library / CLIP_DIR).mkdir(parents=True, exist_ok=True)
     (library / RECORD_DIR).mkdir(parents=True, exist_ok=True)
-    files = discover(cfg.source)
+    files = (discover(cfg.source) if cfg.source is not None else []) + list(cfg.extra)
+    if cfg.joint_map is not None:
+        for f in files:
+            if f.kind == "bvh" and f.preset is None:
+                f.joint_map = cfg.joint_map
     if cfg.only:
         files = [f for f in files if any(f.clip_id == o or f.clip_id.startswith(o) for o in cfg.only)]
     if not files:

@@ -37,6 +37,7 @@ class ClipEntry(BaseModel):
     source: str = Field(description="source file the clip was imported from")
     dataset: str
     captions: list[str] = Field(default_factory=list)
+    caption_spans: list[list[float]] = Field(default_factory=list, description="[start, end] seconds per caption, when known")
     tags: dict[str, str] = Field(default_factory=dict)
     split: Literal["train", "test"] = "train"
     duration: float
@@ -96,16 +97,30 @@ class MotionState:
     hinge_pos: torch.Tensor  # (B, 69)
     hinge_vel: torch.Tensor  # (B, 69)
     contacts: torch.Tensor  # (B, 2)
+    contacts_smooth: torch.Tensor  # (B, 2) contacts averaged over a centred window (reward target)
 
 
-_LERP_FIELDS = ("body_pos", "body_vel", "body_angvel", "hinge_vel", "contacts")
+_LERP_FIELDS = ("body_pos", "body_vel", "body_angvel", "hinge_vel", "contacts", "contacts_smooth")
 _SLERP_FIELDS = ("body_rot", "local_rot")
+
+
+def _moving_average(x: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average along time (edges use the frames that exist)."""
+    if window <= 1:
+        return x.astype(np.float32)
+    kernel = np.ones(window)
+    pad = window // 2
+    num = np.stack([np.convolve(np.pad(c, pad, mode="constant"), kernel, mode="valid")[: len(c)] for c in x.T], -1)
+    den = np.convolve(np.pad(np.ones(len(x)), pad, mode="constant"), kernel, mode="valid")[: len(x)]
+    return (num / den[:, None]).astype(np.float32)
 
 
 class MotionLibrary:
     """Clips of a library folder stacked frame-wise into one tensor per quantity."""
 
-    def __init__(self, folder: str | Path, split: str | None = None, clip_ids: list[str] | None = None, device: str = "cpu"):
+    def __init__(
+        self, folder: str | Path, split: str | None = None, clip_ids: list[str] | None = None, device: str = "cpu", contact_window: int = 7
+    ):
         self.folder = Path(folder)
         self.manifest = Manifest.read(self.folder)
         entries = self.manifest.clips
@@ -117,10 +132,11 @@ class MotionLibrary:
             raise ValueError(f"{self.folder}: no clips selected (split={split}, clip_ids={clip_ids})")
         self.entries = entries
         self.clips = [MotionClip.load(self.folder / e.file) for e in entries]
+        self.contact_window = contact_window
         self._stack([derive(c) for c in self.clips], device)
 
     @classmethod
-    def from_clips(cls, clips: list[MotionClip], device: str = "cpu") -> "MotionLibrary":
+    def from_clips(cls, clips: list[MotionClip], device: str = "cpu", contact_window: int = 7) -> "MotionLibrary":
         """An in-memory library (no folder), e.g. for one imported file."""
         lib = cls.__new__(cls)
         lib.folder = None
@@ -130,6 +146,7 @@ class MotionLibrary:
         ]
         lib.manifest = Manifest(clips=lib.entries)
         lib.clips = clips
+        lib.contact_window = contact_window
         lib._stack([derive(c) for c in clips], device)
         return lib
 
@@ -138,8 +155,10 @@ class MotionLibrary:
         self.start = torch.cumsum(self.num_frames, 0) - self.num_frames
         self.fps = torch.tensor([f.fps for f in frames], dtype=torch.float32, device=device)
         self.durations = (self.num_frames - 1).float() / self.fps
-        names = _LERP_FIELDS + _SLERP_FIELDS + ("hinge_pos",)
+        names = tuple(n for n in _LERP_FIELDS if n != "contacts_smooth") + _SLERP_FIELDS + ("hinge_pos",)
         self._data = {n: torch.from_numpy(np.concatenate([getattr(f, n) for f in frames])).to(device) for n in names}
+        smooth = [_moving_average(f.contacts, self.contact_window) for f in frames]
+        self._data["contacts_smooth"] = torch.from_numpy(np.concatenate(smooth)).to(device)
         self.ids = [e.id for e in self.entries]
         self._index = {cid: i for i, cid in enumerate(self.ids)}
 

@@ -27,7 +27,7 @@ BANDAI_1_TEST_FRACTION = 0.1
 class SourceFile:
     path: Path
     dataset: str
-    kind: str  # "bvh" | "deepmimic" | "amass"
+    kind: str  # "bvh" | "deepmimic" | "amass" | "samp" | "humanml3d"
     clip_id: str
     preset: str | None = None
     unit_scale: float = 0.01
@@ -35,6 +35,9 @@ class SourceFile:
     captions: list[str] = field(default_factory=list)
     split: str = "train"
     character: Path | None = None  # DeepMimic character file
+    humanml3d: tuple | None = None  # (IndexRow, output name, mirror?, HumanML3D root) of one cut
+    caption_spans: list[list[float]] = field(default_factory=list)  # seconds, per caption (HumanML3D)
+    joint_map: Path | None = None  # YAML joint map for a BVH that matches no preset
 
 
 def file_digest(path: Path) -> str:
@@ -122,7 +125,7 @@ def _generic(root: Path, known: set[Path]) -> list[SourceFile]:
         else:
             continue
         name = path.relative_to(root).with_suffix("").as_posix().replace("/", "_").replace(" ", "_")
-        out.append(SourceFile(path, "other", kind, f"src_{name}", None, 0.01, {"content": path.stem}, [f"a person does {path.stem.replace('_', ' ')}"]))
+        out.append(SourceFile(path, "other", kind, f"src_{name}", None, 0.01, {"content": path.stem}))
     return out
 
 
@@ -152,4 +155,31 @@ def discover(root: str | Path) -> list[SourceFile]:
         files += _cmu(root)
     assign_bandai_1_test(files)
     files += _generic(root, {f.path for f in files} | {f.character for f in files if f.character})
+    return files
+
+
+def user_sources(amass: Path | None = None, samp: Path | None = None, humanml3d: Path | None = None) -> list[SourceFile]:
+    """AMASS npz files, SAMP pkl files and HumanML3D cuts from folders the user gives.
+
+    With ``humanml3d``, ``amass`` is the AMASS root its ``index.csv`` paths point into and
+    only the HumanML3D cuts are imported (with their captions), not whole AMASS files.
+    """
+    files: list[SourceFile] = []
+    if humanml3d is not None:
+        if amass is None:
+            raise ValueError("--humanml3d needs --amass: the AMASS folder its index.csv refers to")
+        from .importers.humanml3d import _jobs, amass_file, read_index
+
+        for row, name, mirror in _jobs(read_index(Path(humanml3d)), include_mirrored=False):
+            path = amass_file(row.source_path, Path(amass))
+            files.append(SourceFile(path, "humanml3d", "humanml3d", f"hml_{name}", tags={"content": "humanml3d"}, humanml3d=(row, name, mirror, Path(humanml3d))))
+    elif amass is not None:
+        for path in sorted(Path(amass).rglob("*.npz")):
+            if path.name.endswith("shape.npz"):
+                continue
+            name = path.relative_to(amass).with_suffix("").as_posix().replace("/", "_")
+            files.append(SourceFile(path, "amass", "amass", f"amass_{name}", tags={"content": path.stem}, captions=[]))
+    if samp is not None:
+        for path in sorted(Path(samp).rglob("*.pkl")):
+            files.append(SourceFile(path, "samp", "samp", f"samp_{path.stem}", tags={"content": path.stem}, captions=[]))
     return files

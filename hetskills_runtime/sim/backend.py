@@ -1,0 +1,117 @@
+"""The batched simulation interface every backend implements.
+
+N environments share one :class:`~.model.SimModel`. A control step applies PD targets
+(69 hinge angles) for ``config.substeps`` physics substeps. Everything crosses the
+interface as torch tensors with the environment as the first axis.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, fields
+
+import torch
+from torch import Tensor
+
+from ..character.skeleton import NUM_DOFS
+from .model import SimModel
+
+
+class SimInputError(ValueError):
+    """Wrong shape or type of a reset state or of the targets."""
+
+
+@dataclass
+class HumanoidState:
+    """What a reset needs, per environment (N first)."""
+
+    root_pos: Tensor  # (N, 3)
+    root_rot: Tensor  # (N, 4) wxyz
+    root_vel: Tensor  # (N, 3) world
+    root_angvel: Tensor  # (N, 3) world
+    hinge_pos: Tensor  # (N, 69)
+    hinge_vel: Tensor  # (N, 69)
+    object_pos: Tensor | None = None  # (N, K, 3) free objects, in SimModel.objects order
+    object_rot: Tensor | None = None  # (N, K, 4)
+
+    def validate(self, num: int) -> None:
+        shapes = {"root_pos": (num, 3), "root_rot": (num, 4), "root_vel": (num, 3), "root_angvel": (num, 3),
+                  "hinge_pos": (num, NUM_DOFS), "hinge_vel": (num, NUM_DOFS)}
+        for name, shape in shapes.items():
+            value = getattr(self, name)
+            if not isinstance(value, Tensor) or tuple(value.shape) != shape:
+                got = tuple(value.shape) if isinstance(value, Tensor) else type(value).__name__
+                raise SimInputError(f"reset state field '{name}': expected a tensor of shape {shape}, got {got}")
+            if not torch.isfinite(value).all():
+                raise SimInputError(f"reset state field '{name}' contains NaN or infinite values")
+
+    def select(self, index: Tensor) -> "HumanoidState":
+        return HumanoidState(**{f.name: (None if getattr(self, f.name) is None else getattr(self, f.name)[index]) for f in fields(self)})
+
+
+@dataclass
+class SimReadout:
+    """The batched state after a control step (or a reset)."""
+
+    body_pos: Tensor  # (N, 24, 3)
+    body_rot: Tensor  # (N, 24, 4)
+    body_vel: Tensor  # (N, 24, 3) world
+    body_angvel: Tensor  # (N, 24, 3) world
+    hinge_pos: Tensor  # (N, 69)
+    hinge_vel: Tensor  # (N, 69)
+    contact_force: Tensor  # (N, 24, 3) net contact force on each body, mean over the substeps
+    in_contact: Tensor  # (N, 24) bool, any contact during the step
+    actuator_force: Tensor  # (N, 69) mean over the substeps
+    joint_power: Tensor  # (N,) mean over substeps of sum |force * hinge velocity| (W)
+    object_pos: Tensor  # (N, K, 3)
+    object_rot: Tensor  # (N, K, 4)
+    object_vel: Tensor  # (N, K, 3)
+    object_angvel: Tensor  # (N, K, 3)
+    time: Tensor  # (N,)
+    faulted: Tensor  # (N,) bool: NaN targets, divergence or a MuJoCo warning; the env was reset
+
+
+class SimBackend(ABC):
+    """N environments stepped together."""
+
+    name: str = "abstract"
+
+    def __init__(self, model: SimModel, num_envs: int, seed: int = 0):
+        if num_envs < 1:
+            raise SimInputError(f"num_envs must be >= 1, got {num_envs}")
+        self.model = model
+        self.num_envs = num_envs
+        self.seed = seed
+
+    @abstractmethod
+    def reset(self, env_ids: Tensor, state: HumanoidState) -> SimReadout:
+        """Put environments ``env_ids`` into ``state`` (one row per id); returns the full readout."""
+
+    @abstractmethod
+    def step(self, targets: Tensor) -> SimReadout:
+        """Apply PD targets (N, 69) for one control step."""
+
+    @abstractmethod
+    def readout(self) -> SimReadout:
+        """The current state of all environments without stepping."""
+
+    def check_targets(self, targets: Tensor) -> Tensor:
+        if not isinstance(targets, Tensor) or tuple(targets.shape) != (self.num_envs, NUM_DOFS):
+            got = tuple(targets.shape) if isinstance(targets, Tensor) else type(targets).__name__
+            raise SimInputError(f"targets: expected a tensor of shape ({self.num_envs}, {NUM_DOFS}), got {got}")
+        return ~torch.isfinite(targets).all(dim=-1)
+
+    def close(self) -> None:  # noqa: B027 - optional
+        pass
+
+
+def make_backend(name: str, model: SimModel, num_envs: int, seed: int = 0, **kwargs) -> SimBackend:
+    if name == "mujoco":
+        from .mujoco_backend import MujocoBackend
+
+        return MujocoBackend(model, num_envs, seed, **kwargs)
+    if name == "mujoco_warp":
+        from .warp_backend import WarpBackend
+
+        return WarpBackend(model, num_envs, seed, **kwargs)
+    raise ValueError(f"unknown backend '{name}' (expected mujoco or mujoco_warp)")

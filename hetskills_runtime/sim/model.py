@@ -1,0 +1,110 @@
+"""The simulated world: humanoid MJCF + scene objects + sensors, and its index maps.
+
+Sensors (read batched from every substep by the backends):
+- ``<body>_contact``: ``found`` and net contact ``force`` (world frame) on each body (4 values);
+- ``<actuator>_force``: actuator force of each of the 69 position actuators;
+- ``<joint>_vel``: velocity of each of the 69 hinges (with the forces: joint power).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import mujoco
+import numpy as np
+
+from ..character.mjcf import HumanoidSpec, humanoid_mjcf
+from ..character.skeleton import BODY_NAMES, NUM_DOFS
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Physics timing: ``physics_hz`` substeps, ``substeps`` per control step."""
+
+    physics_hz: float = 120.0
+    substeps: int = 4
+    humanoid: HumanoidSpec = field(default_factory=HumanoidSpec)
+
+    @property
+    def control_hz(self) -> float:
+        return self.physics_hz / self.substeps
+
+    @property
+    def control_dt(self) -> float:
+        return self.substeps / self.physics_hz
+
+
+def _sensor_block() -> str:
+    lines = ["  <sensor>"]
+    for name in BODY_NAMES:
+        lines.append(f'    <contact name="{name}_contact" body1="{name}" data="found force" reduce="netforce" num="1"/>')
+    for name in BODY_NAMES[1:]:
+        for axis in "xyz":
+            lines.append(f'    <actuatorfrc name="{name}_{axis}_force" actuator="{name}_{axis}"/>')
+    for name in BODY_NAMES[1:]:
+        for axis in "xyz":
+            lines.append(f'    <jointvel name="{name}_{axis}_vel" joint="{name}_{axis}"/>')
+    lines.append("  </sensor>")
+    return "\n".join(lines)
+
+
+def world_mjcf(config: SimConfig, scene=None) -> str:
+    """The humanoid with ``scene``'s objects (an object with ``mjcf_worldbody()``) and the sensors."""
+    extra = list(scene.mjcf_worldbody()) if scene is not None else []
+    spec = HumanoidSpec(**{**config.humanoid.__dict__, "timestep": 1.0 / config.physics_hz, "extra_worldbody": extra})
+    xml = humanoid_mjcf(spec=spec)
+    return xml.replace("</mujoco>", _sensor_block() + "\n</mujoco>")
+
+
+class SimModel:
+    """A compiled world and where the humanoid and objects live in its arrays."""
+
+    def __init__(self, config: SimConfig | None = None, scene=None):
+        self.config = config or SimConfig()
+        self.scene = scene
+        self.xml = world_mjcf(self.config, scene)
+        self.mj = mujoco.MjModel.from_xml_string(self.xml)
+        m = self.mj
+        root = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "root")
+        self.root_qpos = int(m.jnt_qposadr[root])
+        self.root_qvel = int(m.jnt_dofadr[root])
+        hinge_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{b}_{a}") for b in BODY_NAMES[1:] for a in "xyz"]
+        self.hinge_qpos = np.array([m.jnt_qposadr[j] for j in hinge_ids])
+        self.hinge_qvel = np.array([m.jnt_dofadr[j] for j in hinge_ids])
+        self.body_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in BODY_NAMES])
+        self.actuator_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{b}_{a}") for b in BODY_NAMES[1:] for a in "xyz"])
+        if len(self.hinge_qpos) != NUM_DOFS or (self.body_ids < 0).any():
+            raise RuntimeError("humanoid model is missing bodies or hinges")
+        self._sensor_slices()
+        self.objects = self._object_joints()
+        self.state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.state_size = mujoco.mj_stateSize(m, self.state_spec)
+        self.kp = m.actuator_gainprm[self.actuator_ids, 0].copy()
+        self.kd = -m.actuator_biasprm[self.actuator_ids, 2].copy()
+
+    def _sensor_slices(self) -> None:
+        m = self.mj
+
+        def adr(name: str) -> int:
+            sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, name)
+            return int(m.sensor_adr[sid])
+
+        self.contact_adr = np.array([adr(f"{b}_contact") for b in BODY_NAMES])  # 4 values each
+        self.force_adr = np.array([adr(f"{b}_{a}_force") for b in BODY_NAMES[1:] for a in "xyz"])
+        self.jointvel_adr = np.array([adr(f"{b}_{a}_vel") for b in BODY_NAMES[1:] for a in "xyz"])
+
+    def _object_joints(self) -> dict[str, tuple[int, int]]:
+        """Free-jointed scene objects: name -> (qpos address, qvel address)."""
+        out = {}
+        m = self.mj
+        for j in range(m.njnt):
+            if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE and j != mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "root"):
+                body = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.jnt_bodyid[j]))
+                out[body] = (int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j]))
+        return out
+
+    @cached_property
+    def standing_height(self) -> float:
+        """Pelvis height of the rest pose standing on the floor."""
+        return float(self.mj.body_pos[self.body_ids[0], 2])

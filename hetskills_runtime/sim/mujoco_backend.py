@@ -1,0 +1,155 @@
+"""The ``mujoco`` CPU backend: all environments' substeps in one ``mujoco.rollout`` call.
+
+``rollout`` steps every environment on a persistent C++ thread pool (one ``MjData`` per
+thread), so no Python runs per environment or per substep. Body poses and velocities are
+computed from the returned ``qpos``/``qvel`` by :func:`~.body_kinematics.body_state`
+(exact; sensordata lags one substep behind the returned state). Contact forces and joint
+power come from the substeps' sensordata, which is what each substep applied.
+
+Faults: an environment whose targets are not finite holds its current pose for the step;
+one whose state diverged (non-finite, exploding velocity, or reset by MuJoCo's own
+divergence check, seen as a wrong clock) is put back into its last reset state. Both are
+flagged in :attr:`SimReadout.faulted` and the other environments carry on.
+"""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+import torch
+from mujoco import rollout as mj_rollout
+from torch import Tensor
+
+from ..character import rotations as R
+from ..character.skeleton import smpl_skeleton
+from .backend import HumanoidState, SimBackend, SimReadout
+from .body_kinematics import body_state
+from .model import SimModel
+
+MAX_QVEL = 1e3  # rad/s or m/s; beyond this an environment has diverged
+
+
+class MujocoBackend(SimBackend):
+    name = "mujoco"
+
+    def __init__(self, model: SimModel, num_envs: int, seed: int = 0, threads: int | None = None):
+        super().__init__(model, num_envs, seed)
+        m = model.mj
+        self.threads = max(1, min(threads or os.cpu_count() or 1, num_envs))
+        self.datas = [mujoco.MjData(m) for _ in range(self.threads)]
+        template = mujoco.MjData(m)
+        mujoco.mj_forward(m, template)
+        self.template = np.empty(model.state_size)
+        mujoco.mj_getState(m, template, self.template, model.state_spec)
+        self.qpos_slice = slice(1, 1 + m.nq)
+        self.qvel_slice = slice(1 + m.nq, 1 + m.nq + m.nv)
+        self.states = np.tile(self.template, (num_envs, 1))
+        self.reset_states = self.states.copy()
+        self.substeps = model.config.substeps
+        self.dt = float(m.opt.timestep)
+        self._out_state = np.empty((num_envs, self.substeps, model.state_size))
+        self._out_sensor = np.empty((num_envs, self.substeps, m.nsensordata))
+        self._out_sensor[:] = 0.0
+        self._faulted = np.zeros(num_envs, dtype=bool)
+        self._offsets = torch.as_tensor(smpl_skeleton().offsets, dtype=torch.float64)
+        self._parents = smpl_skeleton().parents
+        self._ctrl = np.zeros((num_envs, self.substeps, m.nu))
+        self._models = [m] * num_envs  # skip_checks=True wants the per-environment list
+
+    # -- state packing -----------------------------------------------------------------
+    def _pack(self, rows: np.ndarray, state: HumanoidState) -> np.ndarray:
+        mdl = self.model
+        out = np.tile(self.template, (len(rows), 1))
+        qpos = out[:, self.qpos_slice]
+        qvel = out[:, self.qvel_slice]
+        root_rot = R.quat_normalize(state.root_rot.double())
+        qpos[:, mdl.root_qpos : mdl.root_qpos + 3] = state.root_pos.double().numpy()
+        qpos[:, mdl.root_qpos + 3 : mdl.root_qpos + 7] = root_rot.numpy()
+        qpos[:, mdl.hinge_qpos] = state.hinge_pos.double().numpy()
+        qvel[:, mdl.root_qvel : mdl.root_qvel + 3] = state.root_vel.double().numpy()
+        qvel[:, mdl.root_qvel + 3 : mdl.root_qvel + 6] = R.quat_rotate_inverse(root_rot, state.root_angvel.double()).numpy()
+        qvel[:, mdl.hinge_qvel] = state.hinge_vel.double().numpy()
+        for k, (qa, _) in enumerate(mdl.objects.values()):
+            if state.object_pos is not None:
+                qpos[:, qa : qa + 3] = state.object_pos[:, k].double().numpy()
+            if state.object_rot is not None:
+                qpos[:, qa + 3 : qa + 7] = R.quat_normalize(state.object_rot[:, k].double()).numpy()
+        return out
+
+    def reset(self, env_ids: Tensor, state: HumanoidState) -> SimReadout:
+        rows = torch.as_tensor(env_ids, dtype=torch.long).reshape(-1).numpy()
+        state.validate(len(rows))
+        packed = self._pack(rows, state)
+        self.states[rows] = packed
+        self.reset_states[rows] = packed
+        self._out_sensor[rows] = 0.0
+        self._faulted[rows] = False
+        return self.readout()
+
+    # -- stepping ----------------------------------------------------------------------
+    def step(self, targets: Tensor) -> SimReadout:
+        bad_targets = self.check_targets(targets).numpy()
+        tgt = targets.detach().double().numpy().copy()
+        if bad_targets.any():
+            tgt[bad_targets] = self.states[bad_targets][:, self.qpos_slice][:, self.model.hinge_qpos]
+        self._ctrl[:, :, self.model.actuator_ids] = tgt[:, None, :]
+        start_time = self.states[:, 0].copy()
+        mj_rollout.rollout(
+            self._models, self.datas, self.states, self._ctrl, nstep=self.substeps, skip_checks=True,
+            state=self._out_state, sensordata=self._out_sensor, persistent_pool=True,
+        )
+        new = self._out_state[:, -1]
+        qvel = new[:, self.qvel_slice]
+        diverged = (
+            ~np.isfinite(new).all(axis=1)
+            | (np.abs(qvel).max(axis=1) > MAX_QVEL)
+            | (np.abs(new[:, 0] - (start_time + self.substeps * self.dt)) > 0.5 * self.dt)
+        )
+        self.states[:] = new
+        if diverged.any():
+            self.states[diverged] = self.reset_states[diverged]
+            self._out_sensor[diverged] = 0.0
+        self._faulted = diverged | bad_targets
+        return self.readout()
+
+    # -- reading -----------------------------------------------------------------------
+    def readout(self) -> SimReadout:
+        mdl = self.model
+        qpos = torch.from_numpy(self.states[:, self.qpos_slice])
+        qvel = torch.from_numpy(self.states[:, self.qvel_slice])
+        rp = mdl.root_qpos
+        rv = mdl.root_qvel
+        bodies = body_state(
+            self._parents, self._offsets, qpos[:, rp : rp + 3], qpos[:, rp + 3 : rp + 7], qvel[:, rv : rv + 3],
+            qvel[:, rv + 3 : rv + 6], qpos[:, mdl.hinge_qpos], qvel[:, mdl.hinge_qvel],
+        )
+        sensor = torch.from_numpy(self._out_sensor)
+        contact = sensor[..., mdl.contact_adr[:, None] + np.arange(4)]  # (N, S, 24, 4)
+        force = sensor[..., mdl.force_adr]
+        jvel = sensor[..., mdl.jointvel_adr]
+        obj_pos, obj_rot, obj_vel, obj_w = self._objects(qpos, qvel)
+        f = torch.float32
+        return SimReadout(
+            body_pos=bodies.pos.to(f), body_rot=bodies.rot.to(f), body_vel=bodies.vel.to(f), body_angvel=bodies.angvel.to(f),
+            hinge_pos=qpos[:, mdl.hinge_qpos].to(f), hinge_vel=qvel[:, mdl.hinge_qvel].to(f),
+            contact_force=contact[..., 1:].mean(1).to(f), in_contact=(contact[..., 0] > 0).any(1),
+            actuator_force=force.mean(1).to(f), joint_power=(force * jvel).abs().sum(-1).mean(1).to(f),
+            object_pos=obj_pos.to(f), object_rot=obj_rot.to(f), object_vel=obj_vel.to(f), object_angvel=obj_w.to(f),
+            time=torch.from_numpy(self.states[:, 0].copy()).to(f), faulted=torch.from_numpy(self._faulted.copy()),
+        )
+
+    def _objects(self, qpos: Tensor, qvel: Tensor):
+        n = qpos.shape[0]
+        if not self.model.objects:
+            empty3 = torch.zeros(n, 0, 3, dtype=qpos.dtype)
+            return empty3, torch.zeros(n, 0, 4, dtype=qpos.dtype), empty3, empty3
+        pos, rot, vel, ang = [], [], [], []
+        for qa, va in self.model.objects.values():
+            q = qpos[:, qa + 3 : qa + 7]
+            pos.append(qpos[:, qa : qa + 3])
+            rot.append(q)
+            vel.append(qvel[:, va : va + 3])
+            ang.append(R.quat_rotate(q, qvel[:, va + 3 : va + 6]))
+        return torch.stack(pos, 1), torch.stack(rot, 1), torch.stack(vel, 1), torch.stack(ang, 1)

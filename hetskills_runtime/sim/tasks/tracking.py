@@ -1,0 +1,141 @@
+"""The motion tracking task: follow reference clips of a motion library in simulation.
+
+One object holds N environments. ``step(actions)`` applies PD targets, computes the
+reward against the reference at the new time, ends episodes (early termination when a
+body strays more than ``termination_distance`` from its reference, the clip's end, a
+fault) and resets finished environments in the same call (reference state
+initialisation with probability ``rsi_probability``, else the clip's first frame; clips
+drawn by failure rate). Observations are the paper's proprioception, K goal frames and
+the previous action.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+from torch import Tensor
+
+from ...character.skeleton import NUM_DOFS, body_index
+from ...motion.library import MotionLibrary, MotionState
+from ..backend import HumanoidState, SimReadout, make_backend
+from ..model import SimConfig, SimModel
+from ..observations import GOAL_FRAME_DIM, PROPRIO_DIM, goal_features, proprioception
+from .sampling import FailureRateSampler
+from .tracking_rewards import TrackingRewardConfig, tracking_reward
+
+_FEET = [[body_index(f"{s}_Ankle"), body_index(f"{s}_Toe")] for s in ("L", "R")]
+
+
+@dataclass
+class TrackingConfig:
+    num_envs: int = 16
+    backend: str = "mujoco"
+    future_frames: int = 2  # K reference frames in the goal, at 1..K control steps ahead
+    rsi_probability: float = 0.8
+    termination_distance: float = 0.5  # m, any body
+    max_episode_seconds: float = 10.0
+    init_height_offset: float = 0.01  # m, lifts the reference start a little off the floor
+    sim: SimConfig = field(default_factory=SimConfig)
+    reward: TrackingRewardConfig = field(default_factory=TrackingRewardConfig)
+    seed: int = 0
+
+
+@dataclass
+class TrackingObservation:
+    proprio: Tensor  # (N, 289)
+    goal: Tensor  # (N, K * 576)
+    prev_action: Tensor  # (N, 69)
+
+    def flat(self) -> Tensor:
+        return torch.cat([self.proprio, self.goal, self.prev_action], dim=-1)
+
+
+def observation_dim(future_frames: int) -> int:
+    return PROPRIO_DIM + future_frames * GOAL_FRAME_DIM + NUM_DOFS
+
+
+def reference_to_sim_state(ref: MotionState, height_offset: float = 0.0) -> HumanoidState:
+    root_pos = ref.root_pos.clone()
+    root_pos[:, 2] += height_offset
+    return HumanoidState(root_pos, ref.root_rot, ref.body_vel[:, 0], ref.body_angvel[:, 0], ref.hinge_pos, ref.hinge_vel)
+
+
+class TrackingTask:
+    def __init__(self, library: MotionLibrary, config: TrackingConfig | None = None, scene=None):
+        self.cfg = config or TrackingConfig()
+        self.library = library
+        self.model = SimModel(self.cfg.sim, scene)
+        self.num_envs = self.cfg.num_envs
+        self.sim = make_backend(self.cfg.backend, self.model, self.num_envs, self.cfg.seed)
+        self.dt = self.cfg.sim.control_dt
+        self.generator = torch.Generator().manual_seed(self.cfg.seed)
+        self.sampler = FailureRateSampler(len(library), self.generator)
+        n = self.num_envs
+        self.clip = torch.zeros(n, dtype=torch.long)
+        self.time = torch.zeros(n)
+        self.elapsed = torch.zeros(n)
+        self.prev_action = torch.zeros(n, NUM_DOFS)
+        self.readout: SimReadout | None = None
+        self.obs_dim = observation_dim(self.cfg.future_frames)
+
+    # -- episode control ----------------------------------------------------------------
+    def reset(self, env_ids: Tensor | None = None, clip_ids: Tensor | None = None, times: Tensor | None = None) -> TrackingObservation:
+        """Starts new episodes in ``env_ids`` (default all); clips and start times are drawn
+        unless given."""
+        ids = torch.arange(self.num_envs) if env_ids is None else torch.as_tensor(env_ids, dtype=torch.long)
+        if len(ids):
+            self._start(ids, clip_ids, times)
+        return self.observe()
+
+    def _start(self, ids: Tensor, clip_ids: Tensor | None, times: Tensor | None) -> None:
+        clips = self.sampler.sample(len(ids)) if clip_ids is None else torch.as_tensor(clip_ids, dtype=torch.long)
+        if times is None:
+            span = (self.library.durations[clips] - self.cfg.future_frames * self.dt).clamp_min(0.0)
+            rsi = torch.rand(len(ids), generator=self.generator) < self.cfg.rsi_probability
+            times = torch.where(rsi, torch.rand(len(ids), generator=self.generator) * span, torch.zeros(len(ids)))
+        times = torch.as_tensor(times, dtype=torch.float32)
+        self.clip[ids], self.time[ids], self.elapsed[ids] = clips, times, 0.0
+        ref = self.library.state(clips, times)
+        self.readout = self.sim.reset(ids, reference_to_sim_state(ref, self.cfg.init_height_offset))
+        self.prev_action[ids] = ref.hinge_pos
+
+    def reference(self, ahead: int = 0) -> MotionState:
+        return self.library.state(self.clip, self.time + ahead * self.dt)
+
+    def observe(self) -> TrackingObservation:
+        r = self.readout
+        proprio = proprioception(r.body_pos, r.body_rot, r.body_vel, r.body_angvel)
+        goal = goal_features(r, [self.reference(k) for k in range(1, self.cfg.future_frames + 1)])
+        return TrackingObservation(proprio, goal, self.prev_action.clone())
+
+    # -- stepping ------------------------------------------------------------------------
+    def step(self, actions: Tensor) -> tuple[TrackingObservation, Tensor, Tensor, Tensor, dict]:
+        """Returns ``(obs, reward, terminated, truncated, info)``; finished environments are
+        already reset in ``obs`` (``info["final_observation"]`` holds their last one)."""
+        self.readout = r = self.sim.step(actions)
+        self.time += self.dt
+        self.elapsed += self.dt
+        ref = self.reference()
+        feet = torch.stack([r.in_contact[:, f].any(-1) for f in _FEET], -1)
+        reward, terms = tracking_reward(self.cfg.reward, r, ref, feet, ref.contacts_smooth, actions, self.prev_action)
+        self.prev_action = actions.detach().clone()
+        deviation = (r.body_pos - ref.body_pos).norm(dim=-1)
+        terminated = (deviation > self.cfg.termination_distance).any(-1) | r.faulted
+        truncated = ~terminated & (
+            (self.time >= self.library.durations[self.clip] - 1e-6) | (self.elapsed >= self.cfg.max_episode_seconds - 1e-6)
+        )
+        reward = torch.where(r.faulted, torch.zeros_like(reward), reward)
+        done = terminated | truncated
+        info = {"reward_terms": terms, "faulted": r.faulted.clone(), "mean_body_error": deviation.mean(-1), "clip": self.clip.clone()}
+        if done.any():
+            final = self.observe()
+            ids = done.nonzero().flatten()
+            self.sampler.update(self.clip[ids], terminated[ids])
+            info["final_observation"] = final
+            info["done_ids"] = ids
+            self._start(ids, None, None)
+        return self.observe(), reward, terminated, truncated, info
+
+    def close(self) -> None:
+        self.sim.close()
