@@ -80,12 +80,9 @@ STYLE_PHRASES: dict[str, tuple[str, ...]] = {
 }
 
 
-def _pick(options: tuple[str, ...], seed: int, k: int) -> str:
-    return options[(seed + k) % len(options)]
-
-
 def make_captions(clip_id: str, content: str, style: str | None = None, count: int = 4) -> list[str]:
-    """``count`` distinct captions for a clip of ``content`` performed in ``style``."""
+    """``count`` distinct captions for a clip of ``content`` performed in ``style`` (fewer
+    only when the phrase tables run out of combinations)."""
     if content not in CONTENT_PHRASES:
         raise KeyError(f"no caption phrases for content '{content}'")
     if style is not None and style not in STYLE_PHRASES:
@@ -93,12 +90,13 @@ def make_captions(clip_id: str, content: str, style: str | None = None, count: i
     seed = int(hashlib.sha1(clip_id.encode()).hexdigest()[:8], 16)
     verbs = CONTENT_PHRASES[content]
     manners = STYLE_PHRASES[style] if style else ("",)
+    # Every (verb, manner) pair in a clip-specific order, then again with other subjects.
+    pairs = [(v, m) for m in manners for v in verbs]
+    order = sorted(range(len(pairs)), key=lambda i: hashlib.sha1(f"{clip_id}/{i}".encode()).digest())
     captions: list[str] = []
-    k = 0
-    while len(captions) < count and k < 4 * count:
-        subject = _pick(_SUBJECTS, seed, k)
-        verb = _pick(verbs, seed // 7, k)
-        manner = _pick(manners, seed // 13, k)
+    for k in range(len(pairs) * len(_SUBJECTS)):
+        verb, manner = pairs[order[k % len(pairs)]]
+        subject = _SUBJECTS[(seed + k + k // len(pairs)) % len(_SUBJECTS)]
         if manner.startswith(("looking", "as if", "like", "with", "in a", "without")):
             text = f"{subject} {verb}, {manner}"
         elif manner:
@@ -107,5 +105,6 @@ def make_captions(clip_id: str, content: str, style: str | None = None, count: i
             text = f"{subject} {verb}"
         if text not in captions:
             captions.append(text)
-        k += 1
+        if len(captions) == count:
+            break
     return captions

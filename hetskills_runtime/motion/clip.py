@@ -103,10 +103,10 @@ class MotionClip:
                     str(data["name"]) if "name" in data else path.stem,
                     str(data["source"]) if "source" in data else "",
                 )
-        except (OSError, ValueError, EOFError) as exc:
-            if isinstance(exc, ClipError):
-                raise
-            raise ClipError(f"{path}: cannot read clip ({exc})") from exc
+        except ClipError as exc:
+            raise exc if str(exc).startswith(str(path)) else ClipError(f"{path}: {exc}") from exc
+        except Exception as exc:  # zipfile, pickle and OS errors of a damaged file
+            raise ClipError(f"{path}: cannot read clip ({type(exc).__name__}: {exc})") from exc
 
 
 @dataclass

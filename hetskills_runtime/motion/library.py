@@ -167,7 +167,8 @@ class MotionLibrary:
 
     def index_of(self, clip_id: str) -> int:
         if clip_id not in self._index:
-            return self.ids.index(self.manifest.entry(clip_id).id)  # raises the helpful KeyError
+            self.manifest.entry(clip_id)  # raises the helpful KeyError for ids not in the library
+            raise KeyError(f"clip '{clip_id}' is in the library but was not loaded here ({len(self)} clips loaded)")
         return self._index[clip_id]
 
     def state(self, clip_ids, times) -> MotionState:

@@ -24,6 +24,7 @@ class SimConfig:
 
     physics_hz: float = 120.0
     substeps: int = 4
+    hold_root: bool = False  # test mode: weld the pelvis to a mocap anchor (see MujocoBackend.set_root_anchor)
     humanoid: HumanoidSpec = field(default_factory=HumanoidSpec)
 
     @property
@@ -52,9 +53,23 @@ def _sensor_block() -> str:
 def world_mjcf(config: SimConfig, scene=None) -> str:
     """The humanoid with ``scene``'s objects (an object with ``mjcf_worldbody()``) and the sensors."""
     extra = list(scene.mjcf_worldbody()) if scene is not None else []
+    if config.hold_root:
+        # At the pelvis' rest pose, so the weld's reference relative pose is identity.
+        extra.append(f'<body name="{ROOT_ANCHOR}" mocap="true" pos="0 0 {_standing_height(config)}"/>')
     spec = HumanoidSpec(**{**config.humanoid.__dict__, "timestep": 1.0 / config.physics_hz, "extra_worldbody": extra})
     xml = humanoid_mjcf(spec=spec)
-    return xml.replace("</mujoco>", _sensor_block() + "\n</mujoco>")
+    blocks = _sensor_block()
+    if config.hold_root:
+        blocks += f'\n  <equality>\n    <weld body1="{ROOT_ANCHOR}" body2="Pelvis" solref="0.01 1"/>\n  </equality>'
+    return xml.replace("</mujoco>", blocks + "\n</mujoco>")
+
+
+ROOT_ANCHOR = "root_anchor"
+
+
+def _standing_height(config: SimConfig) -> float:
+    m = mujoco.MjModel.from_xml_string(humanoid_mjcf(spec=config.humanoid))
+    return float(m.body_pos[1, 2])
 
 
 class SimModel:

@@ -55,7 +55,15 @@ class MujocoBackend(SimBackend):
         self._faulted = np.zeros(num_envs, dtype=bool)
         self._offsets = torch.as_tensor(smpl_skeleton().offsets, dtype=torch.float64)
         self._parents = smpl_skeleton().parents
-        self._ctrl = np.zeros((num_envs, self.substeps, m.nu))
+        # Controls per substep: ctrl, then mocap positions and quaternions (rollout's control_spec).
+        self.control_spec = mujoco.mjtState.mjSTATE_CTRL
+        if m.nmocap:
+            self.control_spec |= mujoco.mjtState.mjSTATE_MOCAP_POS | mujoco.mjtState.mjSTATE_MOCAP_QUAT
+        self._ctrl = np.zeros((num_envs, self.substeps, mujoco.mj_stateSize(m, self.control_spec)))
+        mocap_bodies = np.flatnonzero(m.body_mocapid >= 0)
+        order = np.argsort(m.body_mocapid[mocap_bodies])
+        self._ctrl[:, :, m.nu : m.nu + 3 * m.nmocap] = m.body_pos[mocap_bodies[order]].ravel()
+        self._ctrl[:, :, m.nu + 3 * m.nmocap :] = m.body_quat[mocap_bodies[order]].ravel()
         self._models = [m] * num_envs  # skip_checks=True wants the per-environment list
 
     # -- state packing -----------------------------------------------------------------
@@ -88,16 +96,35 @@ class MujocoBackend(SimBackend):
         self._faulted[rows] = False
         return self.readout()
 
+    def set_mocap(self, body: str, pos: Tensor, rot: Tensor) -> None:
+        """Pose (N, 3)/(N, 4) of mocap body ``body`` for the next steps."""
+        m = self.model.mj
+        bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
+        if bid < 0 or m.body_mocapid[bid] < 0:
+            raise KeyError(f"'{body}' is not a mocap body of this model")
+        k = int(m.body_mocapid[bid])
+        self._ctrl[:, :, m.nu + 3 * k : m.nu + 3 * k + 3] = pos.double().numpy()[:, None]
+        q0 = m.nu + 3 * m.nmocap + 4 * k
+        self._ctrl[:, :, q0 : q0 + 4] = R.quat_normalize(rot.double()).numpy()[:, None]
+
+    def set_root_anchor(self, pos: Tensor, rot: Tensor) -> None:
+        """Test mode (``SimConfig(hold_root=True)``): where the weld holds the pelvis, (N, 3)/(N, 4)."""
+        from .model import ROOT_ANCHOR
+
+        if not self.model.config.hold_root:
+            raise RuntimeError("set_root_anchor needs a model built with SimConfig(hold_root=True)")
+        self.set_mocap(ROOT_ANCHOR, pos, rot)
+
     # -- stepping ----------------------------------------------------------------------
     def step(self, targets: Tensor) -> SimReadout:
         bad_targets = self.check_targets(targets).numpy()
         tgt = targets.detach().double().numpy().copy()
         if bad_targets.any():
             tgt[bad_targets] = self.states[bad_targets][:, self.qpos_slice][:, self.model.hinge_qpos]
-        self._ctrl[:, :, self.model.actuator_ids] = tgt[:, None, :]
+        self._ctrl[:, :, self.model.actuator_ids] = tgt[:, None, :]  # actuator i is ctrl column i
         start_time = self.states[:, 0].copy()
         mj_rollout.rollout(
-            self._models, self.datas, self.states, self._ctrl, nstep=self.substeps, skip_checks=True,
+            self._models, self.datas, self.states, self._ctrl, control_spec=int(self.control_spec), nstep=self.substeps, skip_checks=True,
             state=self._out_state, sensordata=self._out_sensor, persistent_pool=True,
         )
         new = self._out_state[:, -1]
@@ -153,3 +180,4 @@ class MujocoBackend(SimBackend):
             vel.append(qvel[:, va : va + 3])
             ang.append(R.quat_rotate(q, qvel[:, va + 3 : va + 6]))
         return torch.stack(pos, 1), torch.stack(rot, 1), torch.stack(vel, 1), torch.stack(ang, 1)
+
