@@ -1,0 +1,99 @@
+"""The tracking task and its gymnasium VectorEnv, on small synthetic clips."""
+
+import numpy as np
+import pytest
+import torch
+
+from hetskills_runtime.motion.clip import MotionClip
+from hetskills_runtime.motion.library import MotionLibrary
+from hetskills_runtime.sim.gym_env import TrackingVectorEnv
+from hetskills_runtime.sim.model import SimModel
+from hetskills_runtime.sim.tasks.sampling import FailureRateSampler
+from hetskills_runtime.sim.tasks.tracking import TrackingConfig, TrackingTask
+
+
+def standing_clip(name="stand", seconds=1.5, fps=30.0, speed=0.0):
+    n = int(seconds * fps) + 1
+    rot = np.zeros((n, 24, 4), np.float32)
+    rot[..., 0] = 1
+    root = np.zeros((n, 3), np.float32)
+    root[:, 2] = SimModel().standing_height
+    root[:, 0] = speed * np.arange(n) / fps
+    return MotionClip(fps, root, rot, name)
+
+
+@pytest.fixture(scope="module")
+def library():
+    return MotionLibrary.from_clips([standing_clip("stand"), standing_clip("glide", 1.0, speed=2.0)])
+
+
+def test_reset_puts_the_humanoid_on_its_reference(library):
+    task = TrackingTask(library, TrackingConfig(num_envs=2, init_height_offset=0.0))
+    obs = task.reset(clip_ids=torch.tensor([0, 1]), times=torch.tensor([0.5, 0.2]))
+    assert obs.flat().shape == (2, task.obs_dim) == (2, 289 + 2 * 576 + 69)
+    ref = task.reference()
+    assert (task.readout.body_pos - ref.body_pos).abs().max() < 1e-4
+    task.close()
+
+
+def test_following_a_standing_reference_earns_near_full_reward(library):
+    task = TrackingTask(library, TrackingConfig(num_envs=2))
+    task.reset(clip_ids=torch.tensor([0, 0]), times=torch.tensor([0.0, 0.0]))
+    rewards = []
+    for _ in range(20):
+        _, reward, terminated, truncated, info = task.step(task.reference(1).hinge_pos)
+        assert not terminated.any() and not truncated.any()
+        rewards.append(reward)
+    assert torch.stack(rewards).mean() > 1.0  # of 1.2 at most
+    assert set(info["reward_terms"]) == {"gp", "gr", "jv", "jav", "rh", "contact", "smooth", "energy"}
+
+
+def test_straying_terminates_and_resets_in_the_same_step(library):
+    task = TrackingTask(library, TrackingConfig(num_envs=2, rsi_probability=0.0))
+    task.reset(clip_ids=torch.tensor([1, 0]), times=torch.tensor([0.0, 0.0]))
+    # The humanoid stands still while the "glide" reference moves away at 2 m/s: > 0.5 m in ~8 steps.
+    for step in range(15):
+        obs, reward, terminated, truncated, info = task.step(torch.zeros(2, 69))
+        if terminated[0]:
+            break
+    assert terminated[0] and not terminated[1] and 6 <= step <= 10
+    assert "final_observation" in info and info["done_ids"].tolist() == [0]
+    assert task.elapsed[0] == 0.0 and task.time[0] == 0.0  # restarted (no RSI) in the same call
+
+
+def test_clip_end_truncates(library):
+    task = TrackingTask(library, TrackingConfig(num_envs=1))
+    task.reset(clip_ids=torch.tensor([0]), times=torch.tensor([1.45]))
+    _, _, terminated, truncated, _ = task.step(task.reference(1).hinge_pos)
+    _, _, terminated, truncated, _ = task.step(task.reference(1).hinge_pos)
+    assert truncated.item() and not terminated.item()
+
+
+def test_failure_rate_sampler_prefers_failing_clips():
+    sampler = FailureRateSampler(3, torch.Generator().manual_seed(0), decay=0.5, floor=0.01)
+    for _ in range(8):
+        sampler.update(torch.tensor([0, 1, 2]), torch.tensor([True, False, False]))
+    p = sampler.probabilities()
+    assert p[0] > 0.9 and torch.isclose(p.sum(), torch.tensor(1.0))
+    assert (sampler.sample(200) == 0).float().mean() > 0.8
+
+
+def test_vector_env_conforms(library):
+    env = TrackingVectorEnv(library, TrackingConfig(num_envs=3))
+    obs, info = env.reset(seed=7)
+    assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+    assert env.single_action_space.shape == (69,) and env.action_space.shape == (3, 69)
+    actions = np.zeros((3, 69), np.float32)
+    seen_final = False
+    for _ in range(40):
+        obs, reward, terminated, truncated, info = env.step(actions)
+        assert obs.shape == (3, env.task.obs_dim) and reward.shape == (3,) and terminated.dtype == bool
+        if "final_obs" in info:
+            seen_final = True
+            assert info["_final_obs"].dtype == bool and info["final_obs"].shape == obs.shape
+    assert seen_final  # the gliding clip makes a standing humanoid fail, episodes end and restart
+    again = TrackingVectorEnv(library, TrackingConfig(num_envs=3))
+    obs2, _ = again.reset(seed=7)
+    np.testing.assert_array_equal(env.reset(seed=7)[0], obs2)
+    env.close()
+    again.close()
