@@ -327,6 +327,18 @@ def retarget(source: SourceMotion, jmap: JointMap, cfg: RetargetConfig | None = 
         (position_loss(pos) + regularizers()).backward()
         opt.step()
 
+    def align_to_floor() -> None:
+        """Shift the solution and the source together so planted soles sit on the floor."""
+        with torch.no_grad():
+            pos, rot = fk()
+            z = sole_points_matrix(pos, rot)[..., 2]
+            lowest = torch.stack([z[:, 0:2].flatten(1).amin(-1), z[:, 2:4].flatten(1).amin(-1)], -1)
+            planted = lowest[cmask.bool()]
+            delta = planted.median() if planted.numel() else lowest.min()
+            root[:, 2].sub_(delta)
+            lift.sub_(delta)
+
+    align_to_floor()
     with torch.no_grad():
         _, rot = fk()
         rel = R.matrix_to_quat(src_mat.transpose(-1, -2) @ rot[:, bodies])  # (T, M, 4)
@@ -358,6 +370,7 @@ def retarget(source: SourceMotion, jmap: JointMap, cfg: RetargetConfig | None = 
         loss.backward()
         opt.step()
 
+    align_to_floor()
     with torch.no_grad():
         pos, rot = fk()
         local = R.quat_positive_w(R.rot6d_to_quat(local6))
