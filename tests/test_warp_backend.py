@@ -1,8 +1,9 @@
 """The ``mujoco_warp`` backend (on Warp's CPU device) against the reference ``mujoco`` backend.
 
 Skipped when MuJoCo Warp is not installed (``pip install 'hetskills[warp]'``). The first
-run on a machine compiles Warp's kernels for the CPU (about 100 s on 2 cores; cached in
-Warp's kernel cache afterwards, then the module takes about 15 s), hence the ``slow`` mark.
+run on a machine compiles Warp's kernels for the CPU (about 80 s on 2 cores, the whole
+module about 90 s; they are cached in Warp's kernel cache, ``~/.cache/warp``, after which
+the module takes about 10 s), hence the ``slow`` mark.
 """
 
 from __future__ import annotations

@@ -11,13 +11,14 @@ z sit at its origin and compose in order. Hinges do not move a body's origin, so
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import torch
 from torch import Tensor
 
 from ..character import rotations as R
-from ..character.kinematics import forward_kinematics, hinges_to_local_rot
+from ..character.kinematics import depth_levels, hinges_to_local_rot
 
 
 @dataclass
@@ -32,24 +33,35 @@ def body_state(
     parents: np.ndarray, offsets: Tensor, root_pos: Tensor, root_rot: Tensor, root_vel: Tensor, root_angvel_local: Tensor,
     hinge_pos: Tensor, hinge_vel: Tensor,
 ) -> BodyState:
+    """Inference-only (writes in place): walks the tree one depth level at a time."""
     local = hinges_to_local_rot(hinge_pos, root_rot)
-    pos, rot = forward_kinematics(parents, offsets, root_pos, local)
-    num = local.shape[-2]
-    angles = hinge_pos.reshape(hinge_pos.shape[:-1] + (-1, 3))
-    rates = hinge_vel.reshape(angles.shape)
-    dtype = hinge_pos.dtype
-    ex, ey, ez = (torch.eye(3, dtype=dtype, device=hinge_pos.device)[k].expand(angles.shape[:-1] + (3,)) for k in range(3))
+    n, num = local.shape[0], local.shape[-2]
+    angles = hinge_pos.reshape(n, -1, 3)
+    rates = hinge_vel.reshape(n, -1, 3)
+    eye = torch.eye(3, dtype=hinge_pos.dtype, device=hinge_pos.device)
+    ex, ey, ez = (eye[k].expand(angles.shape[:-1] + (3,)) for k in range(3))
     qx = R.quat_from_axis_and_angle(ex, angles[..., 0])
     qxy = R.quat_mul(qx, R.quat_from_axis_and_angle(ey, angles[..., 1]))
     # Hinge axes in the parent frame (the body frame equals the parent frame at zero angles).
-    axis_x = ex
-    axis_y = R.quat_rotate(qx, ey)
-    axis_z = R.quat_rotate(qxy, ez)
-    local_w = axis_x * rates[..., 0:1] + axis_y * rates[..., 1:2] + axis_z * rates[..., 2:3]  # (N, J-1, 3)
-    w: list[Tensor] = [R.quat_rotate(root_rot, root_angvel_local)]
-    v: list[Tensor] = [root_vel]
-    for i in range(1, num):
-        p = int(parents[i])
-        w.append(w[p] + R.quat_rotate(rot[..., p, :], local_w[..., i - 1, :]))
-        v.append(v[p] + torch.cross(w[p], pos[..., i, :] - pos[..., p, :], dim=-1))
-    return BodyState(pos, rot, torch.stack(v, -2), torch.stack(w, -2))
+    local_w = ex * rates[..., 0:1] + R.quat_rotate(qx, ey) * rates[..., 1:2] + R.quat_rotate(qxy, ez) * rates[..., 2:3]
+    local_w = torch.cat([torch.zeros_like(local_w[:, :1]), local_w], dim=1)  # index by body
+    pos = torch.empty(n, num, 3, dtype=hinge_pos.dtype)
+    rot = torch.empty(n, num, 4, dtype=hinge_pos.dtype)
+    vel = torch.empty_like(pos)
+    angvel = torch.empty_like(pos)
+    pos[:, 0], rot[:, 0], vel[:, 0] = root_pos, local[:, 0], root_vel
+    angvel[:, 0] = R.quat_rotate(root_rot, root_angvel_local)
+    offsets = offsets.to(hinge_pos.dtype)
+    for level, par in _levels(tuple(int(p) for p in parents)):
+        q_par = rot[:, par]
+        pos[:, level] = pos[:, par] + R.quat_rotate(q_par, offsets[level].expand(n, len(level), 3))
+        rot[:, level] = R.quat_mul(q_par, local[:, level])
+        angvel[:, level] = angvel[:, par] + R.quat_rotate(q_par, local_w[:, level])
+        vel[:, level] = vel[:, par] + torch.cross(angvel[:, par], pos[:, level] - pos[:, par], dim=-1)
+    return BodyState(pos, rot, vel, angvel)
+
+
+@lru_cache(maxsize=4)
+def _levels(parents: tuple[int, ...]) -> list[tuple[Tensor, Tensor]]:
+    """(bodies, their parents) per depth level below the root, as index tensors."""
+    return [(torch.tensor(level), torch.tensor([parents[i] for i in level])) for level in depth_levels(parents)[1:]]

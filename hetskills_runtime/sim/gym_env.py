@@ -45,7 +45,7 @@ class TrackingVectorEnv(gym.vector.VectorEnv):
         done = (terminated | truncated).numpy()
         if done.any():
             final = np.zeros((self.num_envs, self.task.obs_dim), dtype=np.float32)
-            final[done] = info["final_observation"].flat().numpy()[done]
+            final[info["done_ids"].numpy()] = info["final_observation"].flat().numpy()
             out["final_obs"], out["_final_obs"] = final, done
         return (
             obs.flat().numpy().astype(np.float32), reward.numpy().astype(np.float64),

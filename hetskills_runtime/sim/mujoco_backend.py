@@ -15,6 +15,7 @@ flagged in :attr:`SimReadout.faulted` and the other environments carry on.
 from __future__ import annotations
 
 import os
+from dataclasses import fields
 
 import mujoco
 import numpy as np
@@ -60,6 +61,7 @@ class MujocoBackend(SimBackend):
         if m.nmocap:
             self.control_spec |= mujoco.mjtState.mjSTATE_MOCAP_POS | mujoco.mjtState.mjSTATE_MOCAP_QUAT
         self._ctrl = np.zeros((num_envs, self.substeps, mujoco.mj_stateSize(m, self.control_spec)))
+        self._last: SimReadout | None = None
         mocap_bodies = np.flatnonzero(m.body_mocapid >= 0)
         order = np.argsort(m.body_mocapid[mocap_bodies])
         self._ctrl[:, :, m.nu : m.nu + 3 * m.nmocap] = m.body_pos[mocap_bodies[order]].ravel()
@@ -94,7 +96,14 @@ class MujocoBackend(SimBackend):
         self.reset_states[rows] = packed
         self._out_sensor[rows] = 0.0
         self._faulted[rows] = False
-        return self.readout()
+        if self._last is None or len(rows) == self.num_envs:
+            self._last = self._compute_readout(None)
+        else:  # only the reset rows changed
+            fresh = self._compute_readout(rows)
+            index = torch.from_numpy(rows)
+            for f in fields(SimReadout):
+                getattr(self._last, f.name)[index] = getattr(fresh, f.name)
+        return self._last
 
     def set_mocap(self, body: str, pos: Tensor, rot: Tensor) -> None:
         """Pose (N, 3)/(N, 4) of mocap body ``body`` for the next steps."""
@@ -139,20 +148,28 @@ class MujocoBackend(SimBackend):
             self.states[diverged] = self.reset_states[diverged]
             self._out_sensor[diverged] = 0.0
         self._faulted = diverged | bad_targets
-        return self.readout()
+        self._last = self._compute_readout(None)
+        return self._last
 
     # -- reading -----------------------------------------------------------------------
     def readout(self) -> SimReadout:
+        if self._last is None:
+            self._last = self._compute_readout(None)
+        return self._last
+
+    def _compute_readout(self, rows: np.ndarray | None) -> SimReadout:
+        """Readout of all environments, or of ``rows`` only."""
         mdl = self.model
-        qpos = torch.from_numpy(self.states[:, self.qpos_slice])
-        qvel = torch.from_numpy(self.states[:, self.qvel_slice])
+        states = self.states if rows is None else self.states[rows]
+        qpos = torch.from_numpy(states[:, self.qpos_slice])
+        qvel = torch.from_numpy(states[:, self.qvel_slice])
         rp = mdl.root_qpos
         rv = mdl.root_qvel
         bodies = body_state(
             self._parents, self._offsets, qpos[:, rp : rp + 3], qpos[:, rp + 3 : rp + 7], qvel[:, rv : rv + 3],
             qvel[:, rv + 3 : rv + 6], qpos[:, mdl.hinge_qpos], qvel[:, mdl.hinge_qvel],
         )
-        sensor = torch.from_numpy(self._out_sensor)
+        sensor = torch.from_numpy(self._out_sensor if rows is None else self._out_sensor[rows])
         contact = sensor[..., mdl.contact_adr[:, None] + np.arange(4)]  # (N, S, 24, 4)
         force = sensor[..., mdl.force_adr]
         jvel = sensor[..., mdl.jointvel_adr]
@@ -164,7 +181,8 @@ class MujocoBackend(SimBackend):
             contact_force=contact[..., 1:].mean(1).to(f), in_contact=(contact[..., 0] > 0).any(1),
             actuator_force=force.mean(1).to(f), joint_power=(force * jvel).abs().sum(-1).mean(1).to(f),
             object_pos=obj_pos.to(f), object_rot=obj_rot.to(f), object_vel=obj_vel.to(f), object_angvel=obj_w.to(f),
-            time=torch.from_numpy(self.states[:, 0].copy()).to(f), faulted=torch.from_numpy(self._faulted.copy()),
+            time=torch.from_numpy(states[:, 0].copy()).to(f),
+            faulted=torch.from_numpy(self._faulted.copy() if rows is None else self._faulted[rows]),
         )
 
     def _objects(self, qpos: Tensor, qvel: Tensor):

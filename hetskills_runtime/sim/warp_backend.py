@@ -72,8 +72,8 @@ MAX_QVEL = 1e3  # rad/s or m/s; beyond this an environment has diverged
 
 # Data fields that carry state from one step to the next besides qpos/qvel/time (restored
 # from make_data's defaults on a reset); everything else is recomputed by each forward pass.
-_PERSISTENT = ("act", "history", "plastic", "qacc_warmstart", "qfrc_applied", "xfrc_applied", "eq_active",
-               "mocap_pos", "mocap_quat", "userdata", "tree_asleep")
+# Mocap poses are inputs (set_mocap) and survive resets, as on the CPU backend.
+_PERSISTENT = ("act", "history", "plastic", "qacc_warmstart", "qfrc_applied", "xfrc_applied", "userdata", "tree_asleep")
 
 
 def default_device() -> str:
@@ -125,6 +125,9 @@ class WarpBackend(SimBackend):
         self.overflow: Tensor = t(d.overflow)
         self.warmstart: Tensor = t(d.qacc_warmstart)
         self.sensor: Tensor = t(self._sensor_wp)  # (S, N, nsensordata)
+        self.mocap_pos: Tensor | None = t(d.mocap_pos) if m.nmocap else None  # (N, nmocap, 3)
+        self.mocap_quat: Tensor | None = t(d.mocap_quat) if m.nmocap else None  # (N, nmocap, 4)
+        self._last: SimReadout | None = None
         self._persistent = {}
         for name in _PERSISTENT:
             arr = getattr(d, name, None)
@@ -199,7 +202,27 @@ class WarpBackend(SimBackend):
                 view[rows] = default
             self.sensor[:, rows] = 0.0
             self._faulted[rows] = False
-        return self.readout()
+        self._last = self._compute_readout()
+        return self._last
+
+    def set_mocap(self, body: str, pos: Tensor, rot: Tensor) -> None:
+        """Pose (N, 3)/(N, 4) of mocap body ``body`` for the next steps."""
+        m = self.model.mj
+        bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
+        if bid < 0 or m.body_mocapid[bid] < 0:
+            raise KeyError(f"'{body}' is not a mocap body of this model")
+        k = int(m.body_mocapid[bid])
+        with self._scope():
+            self.mocap_pos[:, k] = pos.detach().to(self.torch_device, torch.float32)
+            self.mocap_quat[:, k] = R.quat_normalize(rot.detach().double()).to(self.torch_device, torch.float32)
+
+    def set_root_anchor(self, pos: Tensor, rot: Tensor) -> None:
+        """Test mode (``SimConfig(hold_root=True)``): where the weld holds the pelvis, (N, 3)/(N, 4)."""
+        from .model import ROOT_ANCHOR
+
+        if not self.model.config.hold_root:
+            raise RuntimeError("set_root_anchor needs a model built with SimConfig(hold_root=True)")
+        self.set_mocap(ROOT_ANCHOR, pos, rot)
 
     # -- stepping ----------------------------------------------------------------------
     def _substeps(self) -> None:
@@ -227,7 +250,8 @@ class WarpBackend(SimBackend):
             self._restore(diverged)
             self._faulted = diverged | bad
             self._overflowed = overflowed
-        return self.readout()
+        self._last = self._compute_readout()
+        return self._last
 
     def _run(self) -> None:
         if not self.use_graph:
@@ -259,6 +283,13 @@ class WarpBackend(SimBackend):
 
     # -- reading -----------------------------------------------------------------------
     def readout(self) -> SimReadout:
+        """The readout of the last step or reset (computed once; the state does not change in between)."""
+        if self._last is None:
+            self._last = self._compute_readout()
+        return self._last
+
+    def _compute_readout(self) -> SimReadout:
+        """Copies the state to the host: the one device-to-host transfer per step."""
         mdl = self.model
         with self._scope():
             sensor = self.sensor  # (S, N, nsensordata)
@@ -314,5 +345,6 @@ class WarpBackend(SimBackend):
 
     def close(self) -> None:
         self._graph = None
+        self._last = None
         self.wd = None
         self.wm = None

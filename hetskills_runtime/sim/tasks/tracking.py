@@ -11,7 +11,7 @@ the previous action.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import torch
 from torch import Tensor
@@ -53,6 +53,16 @@ class TrackingObservation:
 
 def observation_dim(future_frames: int) -> int:
     return PROPRIO_DIM + future_frames * GOAL_FRAME_DIM + NUM_DOFS
+
+
+def _rows(state, index):
+    """The same dataclass (MotionState or SimReadout) restricted to ``index``."""
+    return type(state)(**{f.name: getattr(state, f.name)[index] for f in fields(state)})
+
+
+def _patch(state, index: Tensor, part) -> None:
+    for f in fields(state):
+        getattr(state, f.name)[index] = getattr(part, f.name)
 
 
 def reference_to_sim_state(ref: MotionState, height_offset: float = 0.0) -> HumanoidState:
@@ -103,20 +113,31 @@ class TrackingTask:
     def reference(self, ahead: int = 0) -> MotionState:
         return self.library.state(self.clip, self.time + ahead * self.dt)
 
+    def _references(self, clips: Tensor, times: Tensor) -> list[MotionState]:
+        """Reference states at ``times + k dt`` for k = 0..K, in one library query."""
+        steps = self.cfg.future_frames + 1
+        all_times = torch.cat([times + k * self.dt for k in range(steps)])
+        both = self.library.state(clips.repeat(steps), all_times)
+        n = len(clips)
+        return [_rows(both, slice(k * n, (k + 1) * n)) for k in range(steps)]
+
+    def _observation(self, readout, future: list[MotionState], prev_action: Tensor) -> TrackingObservation:
+        proprio = proprioception(readout.body_pos, readout.body_rot, readout.body_vel, readout.body_angvel)
+        return TrackingObservation(proprio, goal_features(readout, future), prev_action.clone())
+
     def observe(self) -> TrackingObservation:
-        r = self.readout
-        proprio = proprioception(r.body_pos, r.body_rot, r.body_vel, r.body_angvel)
-        goal = goal_features(r, [self.reference(k) for k in range(1, self.cfg.future_frames + 1)])
-        return TrackingObservation(proprio, goal, self.prev_action.clone())
+        return self._observation(self.readout, self._references(self.clip, self.time)[1:], self.prev_action)
 
     # -- stepping ------------------------------------------------------------------------
     def step(self, actions: Tensor) -> tuple[TrackingObservation, Tensor, Tensor, Tensor, dict]:
         """Returns ``(obs, reward, terminated, truncated, info)``; finished environments are
-        already reset in ``obs`` (``info["final_observation"]`` holds their last one)."""
+        already reset in ``obs`` (``info["final_observation"]`` holds the last observation
+        of the environments in ``info["done_ids"]``)."""
         self.readout = r = self.sim.step(actions)
         self.time += self.dt
         self.elapsed += self.dt
-        ref = self.reference()
+        refs = self._references(self.clip, self.time)
+        ref = refs[0]
         feet = torch.stack([r.in_contact[:, f].any(-1) for f in _FEET], -1)
         reward, terms = tracking_reward(self.cfg.reward, r, ref, feet, ref.contacts_smooth, actions, self.prev_action)
         self.prev_action = actions.detach().clone()
@@ -129,13 +150,15 @@ class TrackingTask:
         done = terminated | truncated
         info = {"reward_terms": terms, "faulted": r.faulted.clone(), "mean_body_error": deviation.mean(-1), "clip": self.clip.clone()}
         if done.any():
-            final = self.observe()
             ids = done.nonzero().flatten()
-            self.sampler.update(self.clip[ids], terminated[ids])
-            info["final_observation"] = final
+            info["final_observation"] = self._observation(_rows(r, ids), [_rows(f, ids) for f in refs[1:]], self.prev_action[ids])
             info["done_ids"] = ids
+            self.sampler.update(self.clip[ids], terminated[ids])
             self._start(ids, None, None)
-        return self.observe(), reward, terminated, truncated, info
+            fresh = self._references(self.clip[ids], self.time[ids])
+            for full, part in zip(refs, fresh):
+                _patch(full, ids, part)
+        return self._observation(self.readout, refs[1:], self.prev_action), reward, terminated, truncated, info
 
     def close(self) -> None:
         self.sim.close()
