@@ -103,3 +103,26 @@ def test_hold_root_weld_follows_the_anchor():
         out = sim.step(torch.zeros(1, 69))
     assert out.body_pos[0, 0, 2] == pytest.approx(model.standing_height + 0.2, abs=0.03)
     assert out.body_pos[0, 0, 0] == pytest.approx(0.58, abs=0.05)
+
+
+def test_hold_root_mode_follows_a_clip_through_its_pd_targets():
+    """Root held on the reference path, PD targets = reference hinges: the bodies follow."""
+    from hetskills_runtime.character.kinematics import hinges_to_local_rot
+    from hetskills_runtime.motion.clip import MotionClip
+    from hetskills_runtime.motion.library import MotionLibrary
+    from hetskills_runtime.sim.hold import hold_root_rollout
+
+    fps, n = 30.0, 46
+    t = np.arange(n) / fps
+    hinges = np.zeros((n, 69))
+    hinges[:, 3 * (15 - 1) + 0] = -0.8 * np.sin(np.pi * t)  # body 15 L_Shoulder, hinge x: the left arm swings
+    hinges[:, 3 * (2 - 1) + 1] = 0.6 * np.sin(np.pi * t)  # body 2 L_Knee, hinge y
+    local = hinges_to_local_rot(torch.from_numpy(hinges)).numpy()
+    root = np.zeros((n, 3))
+    root[:, 2] = SimModel().standing_height + 0.05
+    library = MotionLibrary.from_clips([MotionClip(fps, root, local, "swing")])
+    sim_q, ref_q, err = hold_root_rollout(library, "swing")
+    assert sim_q.shape == ref_q.shape == (n - 1, 76)
+    assert err.max() < 0.08
+    # The simulated shoulder hinge lags but tracks its target.
+    assert np.corrcoef(sim_q[:, 7 + 42], ref_q[:, 7 + 42])[0, 1] > 0.95

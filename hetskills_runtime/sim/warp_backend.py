@@ -261,10 +261,16 @@ class WarpBackend(SimBackend):
             # The first step runs eagerly (compiling/loading every kernel it launches),
             # then the step is captured once and replayed from then on.
             self._substeps()
-            with wp.ScopedCapture(device=self.device, force_module_load=None if self.device.is_cuda else False) as cap:
-                self._substeps()
+            try:
+                # Capture records without running (on either device): nothing runs twice.
+                with wp.ScopedCapture(device=self.device, force_module_load=None if self.device.is_cuda else False) as cap:
+                    self._substeps()
+            except Exception as exc:  # noqa: BLE001 - e.g. Warp's CPU graphs refuse strided copies
+                self.use_graph = False
+                warnings.warn(f"mujoco_warp: graph capture failed on {self.device} ({exc}); stepping eagerly (slower)",
+                              RuntimeWarning, stacklevel=3)
+                return
             self._graph = cap.graph
-            # Capture records without running on the CPU; run nothing twice on either device.
             return
         wp.capture_launch(self._graph)
         if not self.device.is_cuda:
