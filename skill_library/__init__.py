@@ -1,1 +1,1 @@
-"""skill_library package (to come)."""
+"""Skill encoders (one module per family), the skill registry and shipped checkpoints."""

@@ -1,1 +1,1 @@
-"""training package (to come)."""
+"""Training: PPO, distillation, the four stages of the paper and their evaluations."""

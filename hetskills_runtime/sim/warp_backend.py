@@ -5,13 +5,18 @@ MuJoCo Warp (``pip install 'hetskills[warp]'``) runs the same :class:`~.model.Si
 Warp kernels: on a CUDA GPU when there is one, otherwise on Warp's CPU device (slow:
 single-threaded kernels, for development and the parity tests only). Warp computes in
 float32, so trajectories drift from the float64 :class:`~.mujoco_backend.MujocoBackend`
-over time, faster through contact events; they agree to a few millimetres over a
-second of standing (see ``tests/test_warp_backend.py``).
+over time, faster through contact events: about 0.05 mm over a second of smooth PD
+tracking from a standing pose (``tests/test_warp_backend.py``). Contacts exactly at the
+knife edge differ, though: in the rest pose at ``standing_height`` the soles lie exactly
+on the floor, and float64 MuJoCo keeps 12 of the 16 sole-corner contacts where float32
+Warp keeps all 16, so a hard start from that exact pose diverges by centimetres within
+a control step (a chaotic difference, not a modelling one).
 
 The state stays on the device between steps: the targets are written into ``Data.ctrl``
 (a torch view of the Warp array, no copy), the ``substeps`` physics steps run as one
-captured Warp graph (CUDA graph on a GPU; Warp's CPU graph replay otherwise, about 10x
-less Python launch overhead than eager launches), each substep's ``sensordata`` is
+captured Warp graph (CUDA graph on a GPU; Warp's CPU graph replay otherwise, about 6x
+faster than eager launches; models whose kernels Warp's CPU graphs cannot record, e.g.
+with scene objects, fall back to eager stepping with a warning), each substep's ``sensordata`` is
 copied into a device buffer, and fault handling is done with device-side ``torch.where``
 without a host sync. Only :meth:`readout` copies to the host. Body poses and velocities
 come from ``qpos``/``qvel`` through :func:`~.body_kinematics.body_state` in float64 on
@@ -38,8 +43,12 @@ the same sensors as on the CPU. Gaps against the CPU backend:
 - Contact and constraint buffers are fixed-size (``nconmax`` contacts and ``njmax``
   constraint rows per world); an overflow is reported as a fault (and warned about)
   rather than handled by growing the buffers as the CPU does.
-- The solver tolerance (1e-8) is below float32 resolution, so Warp's Newton solver
-  typically runs its full iteration budget.
+- ``set_mocap``/``set_root_anchor`` write ``Data.mocap_pos``/``mocap_quat`` once (they
+  persist across steps and resets, as the CPU backend's per-substep mocap controls do).
+
+The CUDA path (Warp and torch ordered on Warp's stream, CUDA-graph replay) follows
+MuJoCo Warp's own benchmark and is the intended production path; it was written and
+checked without a GPU, on Warp's CPU device only.
 """
 
 from __future__ import annotations

@@ -1,0 +1,25 @@
+"""Typed configs: nested dataclasses built from YAML dicts, unknown keys rejected by path."""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+
+
+def from_dict(cls, data: dict, where: str = "config"):
+    """``cls(**data)`` recursively for dataclass fields; errors name the dotted field path."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: expected a mapping for {cls.__name__}, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {', '.join(unknown)} for {cls.__name__}; expected: {', '.join(known)}")
+    values = {}
+    for name, value in data.items():
+        kind = hints[name]
+        if dataclasses.is_dataclass(kind) and isinstance(kind, type):
+            values[name] = from_dict(kind, value, f"{where}.{name}")
+        else:
+            values[name] = value
+    return cls(**values)

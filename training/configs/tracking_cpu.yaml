@@ -1,0 +1,9 @@
+# Stage 1 on a 2-core CPU: small networks, 64 environments, the starter library's train split.
+num_envs: 64
+iterations: 100000
+checkpoint_minutes: 5
+out: runs/tracking_cpu
+decoder: {num_parts: 2, latent_dim: 64, state_feature_dim: 512, state_hidden: [512], controller_hidden: [512, 256]}
+encoder: {num_parts: 2, latent_dim: 64, future_frames: 2, hidden: [512, 256]}
+critic_hidden: [512, 256]
+ppo: {steps_per_env: 32, epochs: 5, minibatches: 4, policy_lr: 1.0e-4, critic_lr: 3.0e-4, action_log_std: -2.9}

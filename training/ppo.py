@@ -1,0 +1,123 @@
+"""PPO: rollout storage, GAE, clipped surrogate, value loss, minibatch epochs.
+
+Exploration is a fixed diagonal Gaussian on the action (log std ``action_log_std``); the
+policy's latents stay deterministic. The policy loss adds the paper's latent regularizers:
+``L_mr = sum_p E||z_p||^2`` and ``L_ar = sum_p E||z_p^t - phi z_p^{t-1}||``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+
+@dataclass
+class PPOConfig:
+    steps_per_env: int = 32
+    epochs: int = 5
+    minibatches: int = 4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip: float = 0.2
+    max_grad_norm: float = 1.0
+    policy_lr: float = 2e-5
+    critic_lr: float = 1e-4
+    action_log_std: float = -2.9
+    lambda_mr: float = 1e-3
+    lambda_ar: float = 5e-3
+    ar_phi: float = 0.99
+
+
+def gaussian_log_prob(actions: Tensor, mean: Tensor, log_std: float) -> Tensor:
+    var = math.exp(2 * log_std)
+    return (-((actions - mean) ** 2) / (2 * var) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+
+
+class RolloutStorage:
+    """T steps of N environments."""
+
+    def __init__(self, steps: int, num_envs: int, obs_dim: int, action_dim: int, latent_dim: int):
+        self.steps, self.num_envs = steps, num_envs
+        self.obs = torch.zeros(steps, num_envs, obs_dim)
+        self.actions = torch.zeros(steps, num_envs, action_dim)
+        self.log_probs = torch.zeros(steps, num_envs)
+        self.values = torch.zeros(steps, num_envs)
+        self.rewards = torch.zeros(steps, num_envs)
+        self.dones = torch.zeros(steps, num_envs)  # episode ended after this step
+        self.prev_latents = torch.zeros(steps, num_envs, latent_dim)  # z at t-1 (all parts, concatenated)
+        self.has_prev = torch.zeros(steps, num_envs)  # 0 on an episode's first step
+        self.returns = torch.zeros(steps, num_envs)
+        self.advantages = torch.zeros(steps, num_envs)
+        self.step = 0
+
+    def add(self, obs, actions, log_probs, values, rewards, dones, prev_latents, has_prev) -> None:
+        t = self.step
+        self.obs[t], self.actions[t], self.log_probs[t], self.values[t] = obs, actions, log_probs, values
+        self.rewards[t], self.dones[t], self.prev_latents[t], self.has_prev[t] = rewards, dones, prev_latents, has_prev
+        self.step += 1
+
+    def compute_returns(self, last_values: Tensor, gamma: float, lam: float) -> None:
+        advantage = torch.zeros(self.num_envs)
+        for t in reversed(range(self.steps)):
+            next_values = last_values if t == self.steps - 1 else self.values[t + 1]
+            not_done = 1.0 - self.dones[t]
+            delta = self.rewards[t] + gamma * next_values * not_done - self.values[t]
+            advantage = delta + gamma * lam * not_done * advantage
+            self.advantages[t] = advantage
+        self.returns = self.advantages + self.values
+        self.step = 0
+
+    def minibatches(self, count: int, generator: torch.Generator):
+        total = self.steps * self.num_envs
+        order = torch.randperm(total, generator=generator)
+        adv = self.advantages.flatten()
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        flat = {
+            "obs": self.obs.flatten(0, 1), "actions": self.actions.flatten(0, 1), "log_probs": self.log_probs.flatten(),
+            "returns": self.returns.flatten(), "advantages": adv, "prev_latents": self.prev_latents.flatten(0, 1),
+            "has_prev": self.has_prev.flatten(),
+        }
+        size = total // count
+        for k in range(count):
+            idx = order[k * size : (k + 1) * size]
+            yield {name: value[idx] for name, value in flat.items()}
+
+
+def ppo_update(policy: nn.Module, critic: nn.Module, policy_opt, critic_opt, storage: RolloutStorage, cfg: PPOConfig, generator: torch.Generator) -> dict[str, float]:
+    """``policy(obs) -> (mean action, latents (N, parts*latent))``; ``critic(obs) -> (N,)``."""
+    sums: dict[str, float] = {}
+    batches = 0
+    for _ in range(cfg.epochs):
+        for mb in storage.minibatches(cfg.minibatches, generator):
+            mean, z = policy(mb["obs"])
+            log_prob = gaussian_log_prob(mb["actions"], mean, cfg.action_log_std)
+            ratio = torch.exp(log_prob - mb["log_probs"])
+            surrogate = torch.min(ratio * mb["advantages"], ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * mb["advantages"])
+            policy_loss = -surrogate.mean()
+            num_parts = getattr(policy, "num_parts", 1)
+            zp = z.reshape(z.shape[0], num_parts, -1)
+            prev = mb["prev_latents"].reshape(zp.shape)
+            l_mr = (zp**2).sum(-1).sum(-1).mean()
+            ar = (zp - cfg.ar_phi * prev).norm(dim=-1).sum(-1)
+            l_ar = (ar * mb["has_prev"]).sum() / mb["has_prev"].sum().clamp_min(1.0)
+            loss = policy_loss + cfg.lambda_mr * l_mr + cfg.lambda_ar * l_ar
+            policy_opt.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
+            policy_opt.step()
+
+            value_loss = ((critic(mb["obs"]) - mb["returns"]) ** 2).mean()
+            critic_opt.zero_grad()
+            value_loss.backward()
+            nn.utils.clip_grad_norm_(critic.parameters(), cfg.max_grad_norm)
+            critic_opt.step()
+            with torch.no_grad():
+                clipped = ((ratio - 1).abs() > cfg.clip).float().mean()
+                kl = (mb["log_probs"] - log_prob).mean()
+            for name, value in (("policy_loss", policy_loss), ("value_loss", value_loss), ("latent_magnitude", l_mr), ("latent_ar", l_ar), ("clip_fraction", clipped), ("approx_kl", kl)):
+                sums[name] = sums.get(name, 0.0) + float(value.detach())
+            batches += 1
+    return {k: v / batches for k, v in sums.items()}

@@ -1,0 +1,289 @@
+"""Stage 1: the part-wise tracking skill and the shared decoder, trained with PPO.
+
+The runner loop (rsl_rl style)::
+
+    for iteration:
+        for step in range(T): act -> task.step -> store
+        GAE -> PPO epochs -> log -> checkpoint
+
+Runs on one process or under ``torchrun --nproc_per_node N`` (gloo on CPU, nccl on GPU):
+each rank steps its own environments (seed + rank), gradients are averaged by DDP and
+normalizer statistics are summed over ranks, so all replicas stay identical. The
+checkpoint (``<out>/checkpoint.pt``, written atomically every few minutes and at the end)
+holds everything needed to resume; ``export`` writes the safetensors skill files.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+from torch import Tensor, nn
+from torch.nn.parallel import DistributedDataParallel
+
+from hetskills_runtime.character.skeleton import NUM_DOFS
+from hetskills_runtime.decoder import DecoderConfig, SharedDecoder, mlp
+from hetskills_runtime.motion.library import MotionLibrary
+from hetskills_runtime.normalizer import RunningNorm
+from hetskills_runtime.sim.model import SimConfig
+from hetskills_runtime.sim.observations import GOAL_FRAME_DIM, PROPRIO_DIM
+from hetskills_runtime.sim.tasks.tracking import TrackingConfig, TrackingTask
+from hetskills_runtime.sim.tasks.tracking_rewards import TrackingRewardConfig
+from skill_library.tracking import TrackingEncoder, TrackingEncoderConfig
+
+from .config import from_dict
+from .ppo import PPOConfig, RolloutStorage, gaussian_log_prob, ppo_update
+
+
+class TrackingPolicy(nn.Module):
+    """Encoder + shared decoder: flat observation -> (mean PD targets, concatenated latents)."""
+
+    def __init__(self, encoder: TrackingEncoder, decoder: SharedDecoder):
+        super().__init__()
+        self.encoder, self.decoder = encoder, decoder
+        self.num_parts = len(decoder.part_names)
+        self.goal_dim = encoder.config.future_frames * GOAL_FRAME_DIM
+
+    def split(self, obs: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        return obs[:, :PROPRIO_DIM], obs[:, PROPRIO_DIM : PROPRIO_DIM + self.goal_dim], obs[:, PROPRIO_DIM + self.goal_dim :]
+
+    def forward(self, obs: Tensor) -> tuple[Tensor, Tensor]:
+        proprio, goal, prev = self.split(obs)
+        latents = self.encoder(proprio, goal, prev)
+        action = self.decoder(proprio, latents)
+        return action, torch.cat([latents[p] for p in self.decoder.part_names], dim=-1)
+
+    def update_normalizers(self, obs: Tensor) -> None:
+        self.decoder.proprio_norm.update(obs[:, :PROPRIO_DIM])
+        self.encoder.input_norm.update(obs)
+
+
+class Critic(nn.Module):
+    def __init__(self, obs_dim: int, hidden: list[int]):
+        super().__init__()
+        self.norm = RunningNorm(obs_dim)
+        self.net = mlp([obs_dim, *hidden, 1])
+
+    def forward(self, obs: Tensor) -> Tensor:
+        return self.net(self.norm(obs)).squeeze(-1)
+
+
+@dataclass
+class TrackingTrainConfig:
+    library: str = ""  # library folder; empty = the default library
+    split: str = "train"
+    num_envs: int = 64
+    iterations: int = 1000
+    checkpoint_minutes: float = 5.0
+    out: str = "runs/tracking"
+    seed: int = 0
+    backend: str = "mujoco"
+    device: str = "cpu"
+    critic_hidden: list[int] = field(default_factory=lambda: [512, 256])
+    decoder: DecoderConfig = field(default_factory=DecoderConfig)
+    encoder: TrackingEncoderConfig = field(default_factory=TrackingEncoderConfig)
+    ppo: PPOConfig = field(default_factory=lambda: PPOConfig(policy_lr=1e-4, critic_lr=3e-4))
+    sim: SimConfig = field(default_factory=SimConfig)
+    reward: TrackingRewardConfig = field(default_factory=TrackingRewardConfig)
+    rsi_probability: float = 0.8
+    termination_distance: float = 0.5
+    max_episode_seconds: float = 10.0
+
+
+def _rank_world() -> tuple[int, int]:
+    if dist.is_available() and dist.is_initialized():
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def init_distributed() -> None:
+    """Under torchrun (WORLD_SIZE set): join the process group (nccl on GPU, gloo otherwise)."""
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+
+
+class TrackingTrainer:
+    def __init__(self, cfg: TrackingTrainConfig, library: MotionLibrary | None = None):
+        self.cfg = cfg
+        self.rank, self.world = _rank_world()
+        torch.manual_seed(cfg.seed)  # identical initial weights on every rank
+        if cfg.encoder.num_parts != cfg.decoder.num_parts:
+            raise ValueError(f"encoder.num_parts ({cfg.encoder.num_parts}) != decoder.num_parts ({cfg.decoder.num_parts})")
+        if library is None:
+            from hetskills_runtime.motion.build import default_library_dir
+
+            library = MotionLibrary(cfg.library or default_library_dir(), split=cfg.split, contact_window=cfg.reward.contact_window)
+        self.library = library
+        task_cfg = TrackingConfig(
+            num_envs=cfg.num_envs, backend=cfg.backend, future_frames=cfg.encoder.future_frames, rsi_probability=cfg.rsi_probability,
+            termination_distance=cfg.termination_distance, max_episode_seconds=cfg.max_episode_seconds, sim=cfg.sim,
+            reward=cfg.reward, seed=cfg.seed + 1000 * self.rank,
+        )
+        self.task = TrackingTask(library, task_cfg)
+        self.policy = TrackingPolicy(TrackingEncoder(cfg.encoder), SharedDecoder(cfg.decoder))
+        self.critic = Critic(self.task.obs_dim, cfg.critic_hidden)
+        self.policy_ddp = DistributedDataParallel(self.policy) if self.world > 1 else self.policy
+        self.critic_ddp = DistributedDataParallel(self.critic) if self.world > 1 else self.critic
+        if self.world > 1:
+            self.policy_ddp.num_parts = self.policy.num_parts
+        self.policy_opt = torch.optim.Adam(self.policy.parameters(), lr=cfg.ppo.policy_lr)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.ppo.critic_lr)
+        latent_total = cfg.decoder.num_parts * cfg.decoder.latent_dim
+        self.storage = RolloutStorage(cfg.ppo.steps_per_env, cfg.num_envs, self.task.obs_dim, NUM_DOFS, latent_total)
+        self.generator = torch.Generator().manual_seed(cfg.seed + 17 * self.rank)
+        self.iteration = 0
+        self.samples = 0
+        self.wall_time = 0.0
+        self.out = Path(cfg.out)
+        self.episode_stats = {"episodes": 0, "failures": 0, "reward": 0.0, "length": 0.0}
+
+    # -- checkpoints -------------------------------------------------------------------
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.out / "checkpoint.pt"
+
+    def save(self) -> None:
+        if self.rank != 0:
+            return
+        self.out.mkdir(parents=True, exist_ok=True)
+        state = {
+            "config": asdict(self.cfg), "iteration": self.iteration, "samples": self.samples, "wall_time": self.wall_time,
+            "policy": self.policy.state_dict(), "critic": self.critic.state_dict(),
+            "policy_opt": self.policy_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+            "sampler": self.task.sampler.state_dict(), "generator": self.generator.get_state(),
+        }
+        tmp = self.checkpoint_path.with_suffix(".pt.tmp")
+        torch.save(state, tmp)
+        os.replace(tmp, self.checkpoint_path)
+
+    def resume(self) -> bool:
+        """Loads ``checkpoint.pt`` if present (every rank reads the same file)."""
+        if not self.checkpoint_path.is_file():
+            return False
+        try:
+            state = torch.load(self.checkpoint_path, map_location="cpu", weights_only=False)
+        except Exception as exc:  # truncated or foreign file
+            raise RuntimeError(f"{self.checkpoint_path}: cannot resume from this checkpoint ({exc})") from exc
+        self.policy.load_state_dict(state["policy"])
+        self.critic.load_state_dict(state["critic"])
+        self.policy_opt.load_state_dict(state["policy_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        if len(state["sampler"]["failure_rate"]) == len(self.library):
+            self.task.sampler.load_state_dict(state["sampler"])
+        self.generator.set_state(state["generator"])
+        self.iteration, self.samples, self.wall_time = state["iteration"], state["samples"], state["wall_time"]
+        return True
+
+    # -- the loop ----------------------------------------------------------------------
+    @torch.no_grad()
+    def collect(self) -> None:
+        cfg, task, storage = self.cfg.ppo, self.task, self.storage
+        obs = self.obs
+        std = float(torch.exp(torch.tensor(cfg.action_log_std)))
+        for _ in range(cfg.steps_per_env):
+            self.policy.update_normalizers(obs)
+            self.critic.norm.update(obs)
+            mean, z = self.policy(obs)
+            action = mean + std * torch.randn(mean.shape, generator=self.generator)
+            log_prob = gaussian_log_prob(action, mean, cfg.action_log_std)
+            value = self.critic(obs)
+            prev_z = torch.where(self.has_prev[:, None] > 0, self.prev_z, z)
+            next_obs, reward, terminated, truncated, info = task.step(action)
+            reward = reward.clone()
+            if truncated.any():  # bootstrap from the value of the state the episode was cut at
+                ids = info["done_ids"]
+                final = info["final_observation"].flat()
+                trunc_rows = truncated[ids]
+                reward[ids[trunc_rows]] += cfg.gamma * self.critic(final[trunc_rows])
+            done = terminated | truncated
+            storage.add(obs, action, log_prob, value, reward, done.float(), prev_z, self.has_prev)
+            self.prev_z = z
+            self.has_prev = (~done).float()
+            obs = next_obs.flat()
+            self._track_episodes(reward, terminated, truncated)
+        self.obs = obs
+        storage.compute_returns(self.critic(obs), cfg.gamma, cfg.gae_lambda)
+        self.samples += cfg.steps_per_env * self.cfg.num_envs * self.world
+
+    def _track_episodes(self, reward: Tensor, terminated: Tensor, truncated: Tensor) -> None:
+        self.ep_reward += reward
+        self.ep_length += 1
+        done = terminated | truncated
+        if done.any():
+            s = self.episode_stats
+            s["episodes"] += int(done.sum())
+            s["failures"] += int(terminated.sum())
+            s["reward"] += float(self.ep_reward[done].sum())
+            s["length"] += float(self.ep_length[done].sum())
+            self.ep_reward[done] = 0
+            self.ep_length[done] = 0
+
+    def train(self, iterations: int | None = None, log=None) -> dict:
+        total = iterations if iterations is not None else self.cfg.iterations
+        self.obs = self.task.reset().flat()
+        n = self.cfg.num_envs
+        self.prev_z = torch.zeros(n, self.cfg.decoder.num_parts * self.cfg.decoder.latent_dim)
+        self.has_prev = torch.zeros(n)
+        self.ep_reward, self.ep_length = torch.zeros(n), torch.zeros(n)
+        last_save = time.time()
+        stats: dict = {}
+        while self.iteration < total:
+            start = time.time()
+            self.collect()
+            collect_s = time.time() - start
+            update = ppo_update(self.policy_ddp, self.critic_ddp, self.policy_opt, self.critic_opt, self.storage, self.cfg.ppo, self.generator)
+            self.iteration += 1
+            self.wall_time += time.time() - start
+            stats = {"iteration": self.iteration, "samples": self.samples, "wall_time_s": round(self.wall_time, 1),
+                     "samples_per_s": round(self.cfg.ppo.steps_per_env * n * self.world / (time.time() - start), 1),
+                     "collect_s": round(collect_s, 2), "mean_reward": float(self.storage.rewards.mean()), **update}
+            s = self.episode_stats
+            if s["episodes"]:
+                stats.update(episode_reward=s["reward"] / s["episodes"], episode_length=s["length"] / s["episodes"], failure_rate=s["failures"] / s["episodes"])
+                self.episode_stats = {"episodes": 0, "failures": 0, "reward": 0.0, "length": 0.0}
+            if self.rank == 0:
+                self._log(stats)
+                if log:
+                    log(stats)
+            if time.time() - last_save > 60 * self.cfg.checkpoint_minutes:
+                self.save()
+                last_save = time.time()
+        self.save()
+        return stats
+
+    def _log(self, stats: dict) -> None:
+        self.out.mkdir(parents=True, exist_ok=True)
+        with open(self.out / "metrics.jsonl", "a") as f:
+            f.write(json.dumps(stats) + "\n")
+
+    def manifest_common(self) -> dict:
+        return {
+            "data": {"library": str(self.library.folder), "clips": len(self.library), "split": self.cfg.split},
+            "training": {"iterations": self.iteration, "samples": self.samples, "wall_time_s": round(self.wall_time, 1),
+                         "machine": f"{platform.machine()} x{os.cpu_count()} ({platform.node()})", "ranks": self.world,
+                         "device": self.cfg.device, "seed": self.cfg.seed, "config": asdict(self.cfg)},
+        }
+
+
+def load_train_config(path: str | Path | None, overrides: dict | None = None) -> TrackingTrainConfig:
+    import yaml
+
+    data: dict = {}
+    if path is not None:
+        try:
+            data = yaml.safe_load(Path(path).read_text()) or {}
+        except (OSError, yaml.YAMLError) as exc:
+            raise ValueError(f"{path}: cannot read training config ({exc})") from exc
+    for key, value in (overrides or {}).items():
+        node = data
+        *parents, leaf = key.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = value
+    return from_dict(TrackingTrainConfig, data, where=str(path or "config"))

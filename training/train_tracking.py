@@ -1,0 +1,71 @@
+"""Train stage 1 (tracking skill + shared decoder); resumes from ``<out>/checkpoint.pt``.
+
+    python -m training.train_tracking --config training/configs/tracking_cpu.yaml [--set key=value ...]
+    torchrun --nproc_per_node 2 -m training.train_tracking --config ... [--set backend=mujoco_warp]
+
+``--export DIR`` writes the safetensors skill files (shared_decoder, tracking) at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import yaml
+
+
+def parse_overrides(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise SystemExit(f"--set expects key=value, got '{item}'")
+        key, value = item.split("=", 1)
+        out[key] = yaml.safe_load(value)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    import torch.distributed as dist
+
+    from .tracking_stage import TrackingTrainer, init_distributed, load_train_config
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--config", default=None)
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--iterations", type=int, default=None, help="stop after this many iterations in total")
+    parser.add_argument("--export", default=None, help="folder to export the skill checkpoints to")
+    parser.add_argument("--params-out", default=None, help="(tests) write this rank's parameters to PATH.<rank>.pt")
+    args = parser.parse_args(argv)
+    try:
+        cfg = load_train_config(args.config, parse_overrides(args.overrides))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    init_distributed()
+    trainer = TrackingTrainer(cfg)
+    resumed = trainer.resume()
+    if trainer.rank == 0:
+        print(f"{'resuming at iteration ' + str(trainer.iteration) if resumed else 'starting'}: {len(trainer.library)} clips, "
+              f"{cfg.num_envs} envs x {trainer.world} ranks, out {cfg.out}", flush=True)
+
+    def log(stats: dict) -> None:
+        keys = ("iteration", "samples", "samples_per_s", "mean_reward", "episode_length", "failure_rate", "value_loss", "approx_kl")
+        print("  ".join(f"{k}={stats[k]:.4g}" if isinstance(stats.get(k), float) else f"{k}={stats.get(k)}" for k in keys if k in stats), flush=True)
+
+    trainer.train(args.iterations, log=log)
+    if args.params_out:
+        import torch
+
+        torch.save({k: v.detach().clone() for k, v in trainer.policy.state_dict().items()}, f"{args.params_out}.{trainer.rank}.pt")
+    if args.export and trainer.rank == 0:
+        from skill_library.registry import export_tracking
+
+        export_tracking(args.export, trainer.policy.encoder, trainer.policy.decoder, trainer.manifest_common())
+        print(f"exported shared_decoder and tracking to {args.export}")
+    if dist.is_initialized():
+        dist.destroy_process_group()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
