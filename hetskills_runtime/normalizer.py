@@ -21,18 +21,19 @@ class RunningNorm(nn.Module):
 
     @torch.no_grad()
     def update(self, x: Tensor) -> None:
-        x = x.reshape(-1, x.shape[-1]).float()
-        stats = torch.cat([torch.tensor([float(x.shape[0])]), x.sum(0), (x * x).sum(0)])
+        x = x.reshape(-1, x.shape[-1]).double()  # float64 sums: E[x^2] - mean^2 keeps its precision
+        stats = torch.cat([torch.tensor([float(x.shape[0])], dtype=x.dtype, device=x.device), x.sum(0), (x * x).sum(0)])
         if dist.is_available() and dist.is_initialized():
             dist.all_reduce(stats)
         n, s, sq = stats[0], stats[1 : 1 + x.shape[1]], stats[1 + x.shape[1] :]
         batch_mean = s / n
         batch_var = (sq / n - batch_mean**2).clamp_min(0.0)
-        total = self.count + n
-        delta = batch_mean - self.mean
-        self.mean += delta * n / total
-        self.var = (self.var * self.count + batch_var * n + delta**2 * self.count * n / total) / total
-        self.count = total
+        total = self.count.double() + n
+        mean, var, count = self.mean.double(), self.var.double(), self.count.double()
+        delta = batch_mean - mean
+        self.mean.copy_(mean + delta * n / total)
+        self.var.copy_((var * count + batch_var * n + delta**2 * count * n / total) / total)
+        self.count.copy_(total)
 
     def forward(self, x: Tensor) -> Tensor:
         return ((x - self.mean) / torch.sqrt(self.var + self.eps)).clamp(-self.clip, self.clip)
