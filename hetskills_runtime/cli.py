@@ -218,6 +218,121 @@ def demo(
     data_render(clip_id=clip_id, out=out, compare=True, library=library, width=640, height=480)
 
 
+# -- evaluation and tracking runs (stage 1 skill) -----------------------------------------
+eval_app = typer.Typer(no_args_is_help=True, help="Evaluate trained skills.")
+app.add_typer(eval_app, name="eval")
+SkillsOption = typer.Option(None, "--skills", help="skill folder with shared_decoder + tracking (default: $HETSKILLS_SKILLS or the shipped skills)")
+CheckpointOption = typer.Option(None, "--checkpoint", help="trainer checkpoint.pt (or its run folder) instead of --skills")
+
+
+def _tracking_policy(skills: Optional[Path], checkpoint: Optional[Path]):
+    """The tracking policy from --checkpoint or --skills; one-line errors (exit 2) otherwise."""
+    from skill_library.checkpoints import CheckpointError
+    from training.eval_tracking import policy_from_checkpoint, policy_from_skills
+
+    if skills is not None and checkpoint is not None:
+        fail("pass either --skills or --checkpoint, not both")
+    try:
+        if checkpoint is not None:
+            return policy_from_checkpoint(checkpoint), str(checkpoint)
+        policy = policy_from_skills(skills)
+        from skill_library.registry import checkpoint_root
+
+        return policy, str(skills or checkpoint_root())
+    except (FileNotFoundError, ValueError, CheckpointError) as exc:
+        fail(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+
+
+@eval_app.command("tracking")
+def eval_tracking(
+    split: str = typer.Option("test", "--split", help="train or test"),
+    steps: int = typer.Option(2, "--steps", help="future frames the policy sees: 1 (first frame duplicated) or 2"),
+    skills: Optional[Path] = SkillsOption,
+    checkpoint: Optional[Path] = CheckpointOption,
+    library: Optional[Path] = LibraryOption,
+    num_envs: int = typer.Option(32, "--num-envs", min=1, help="clips tracked in parallel"),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="write the full result (every clip) as JSON here"),
+    worst: int = typer.Option(20, "--worst", min=0, help="clips shown in the table, worst first"),
+) -> None:
+    """Track every clip of a split from its first frame (deterministic): success rate (mean body
+    error never above 0.5 m) and MPJPE."""
+    import json
+
+    from .motion.library import MotionLibrary
+    from training.eval_tracking import evaluate_tracking
+
+    if split not in ("train", "test"):
+        fail(f"--split must be train or test, got '{split}'")
+    if steps not in (1, 2):
+        fail(f"--steps must be 1 or 2, got {steps}")
+    policy, source = _tracking_policy(skills, checkpoint)
+    try:
+        lib = MotionLibrary(_library_dir(library), split=split)
+    except (FileNotFoundError, ValueError) as exc:
+        fail(str(exc))
+    console.print(f"evaluating {source} on {len(lib)} {split} clips ({steps}-step, {min(num_envs, len(lib))} envs)", highlight=False)
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=console, transient=True) as bar:
+        task = bar.add_task("clips", total=len(lib))
+        try:
+            result = evaluate_tracking(policy, lib, steps=steps, num_envs=num_envs, split=split,
+                                       progress=lambda done, total: bar.update(task, completed=done))
+        except ValueError as exc:
+            fail(str(exc))
+    console.print(result.table(worst))
+    console.print(result.summary(), highlight=False)
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps({"source": source, "library": str(lib.folder), **result.to_dict()}, indent=1))
+        console.print(f"wrote {json_out}")
+
+
+@app.command("track")
+def track(
+    clip_id: str = typer.Argument(..., help="clip id (see `hetskills data list`)"),
+    out: Path = typer.Option(..., "--out", help="MP4 to write"),
+    skills: Optional[Path] = SkillsOption,
+    checkpoint: Optional[Path] = CheckpointOption,
+    library: Optional[Path] = LibraryOption,
+    seconds: Optional[float] = typer.Option(None, "--seconds", help="at most this much of the clip"),
+    width: int = typer.Option(640, "--width"),
+    height: int = typer.Option(480, "--height"),
+) -> None:
+    """Physics tracking of one clip from its first frame (deterministic, 2-step), rendered with the
+    reference as a translucent ghost."""
+    from .motion.library import MotionLibrary
+    from training.eval_tracking import track_clip
+
+    policy, _ = _tracking_policy(skills, checkpoint)
+    try:
+        lib = MotionLibrary(_library_dir(library), clip_ids=[clip_id])
+    except (FileNotFoundError, KeyError, ValueError) as exc:
+        fail(str(exc).strip("'\""))
+    try:
+        sim_q, ref_q, err = track_clip(policy, lib, clip_id, seconds=seconds, steps=2)
+    except ValueError as exc:
+        fail(str(exc))
+    if len(err) == 0:
+        fail(f"{clip_id}: the simulation faulted on the first step")
+    from .record.video import ClipRenderer, RenderOptions, write_mp4
+
+    from .sim.model import SimConfig
+
+    dt = (getattr(policy, "sim_config", None) or SimConfig()).control_dt
+    try:
+        options = RenderOptions(width=width, height=height, fps=1.0 / dt)
+    except ValueError as exc:
+        fail(str(exc))
+    with ClipRenderer(options) as renderer:
+        path = write_mp4((renderer.frame(s, ghost_qpos=r, dt=dt) for s, r in zip(sim_q, ref_q)), out, 1.0 / dt)
+    failed = err.max() > 0.5
+    console.print(
+        f"wrote {path}: {len(err)} frames, MPJPE {err.mean() * 1000:.1f} mm (max mean body error {err.max():.3f} m"
+        + (", [red]failed[/]: above 0.5 m)" if failed else ")"),
+        highlight=False,
+    )
+
+
 def main() -> None:  # pragma: no cover
     app(prog_name="hetskills")
 

@@ -54,7 +54,7 @@ class MujocoBackend(SimBackend):
         self._out_sensor = np.empty((num_envs, self.substeps, m.nsensordata))
         self._out_sensor[:] = 0.0
         self._faulted = np.zeros(num_envs, dtype=bool)
-        self._offsets = torch.as_tensor(smpl_skeleton().offsets, dtype=torch.float64)
+        self._offsets = torch.as_tensor(smpl_skeleton().offsets, dtype=torch.float32)
         self._parents = smpl_skeleton().parents
         # Controls per substep: ctrl, then mocap positions and quaternions (rollout's control_spec).
         self.control_spec = mujoco.mjtState.mjSTATE_CTRL
@@ -161,15 +161,16 @@ class MujocoBackend(SimBackend):
         """Readout of all environments, or of ``rows`` only."""
         mdl = self.model
         states = self.states if rows is None else self.states[rows]
-        qpos = torch.from_numpy(states[:, self.qpos_slice])
-        qvel = torch.from_numpy(states[:, self.qvel_slice])
+        # float32 kinematics: 1e-5 m resolution within 100 m of the origin, twice as fast.
+        qpos = torch.from_numpy(states[:, self.qpos_slice]).float()
+        qvel = torch.from_numpy(states[:, self.qvel_slice]).float()
         rp = mdl.root_qpos
         rv = mdl.root_qvel
         bodies = body_state(
             self._parents, self._offsets, qpos[:, rp : rp + 3], qpos[:, rp + 3 : rp + 7], qvel[:, rv : rv + 3],
             qvel[:, rv + 3 : rv + 6], qpos[:, mdl.hinge_qpos], qvel[:, mdl.hinge_qvel],
         )
-        sensor = torch.from_numpy(self._out_sensor if rows is None else self._out_sensor[rows])
+        sensor = torch.from_numpy(self._out_sensor if rows is None else self._out_sensor[rows]).float()
         contact = sensor[..., mdl.contact_adr[:, None] + np.arange(4)]  # (N, S, 24, 4)
         force = sensor[..., mdl.force_adr]
         jvel = sensor[..., mdl.jointvel_adr]

@@ -1,0 +1,302 @@
+"""Evaluate the tracking skill: success rate and MPJPE over every clip of a library.
+
+Each clip is tracked from its first frame (no reference state initialisation) with
+deterministic actions (the policy mean) until the clip ends. A clip *fails* when the mean
+body position error (mean over the 24 bodies of ``|sim - ref|``, global) exceeds
+``failure_distance`` (0.5 m, the paper's criterion) at any frame, or when the simulation
+faults. MPJPE is the mean over frames of that error, in millimetres. ``frames`` counts the
+evaluated control steps (the reset frame itself is not scored): ``ceil(duration / dt)``.
+
+Clips are batched over environments, ``num_envs`` at a time. ``steps=1`` evaluates 1-step
+inference: the goal's first future frame is duplicated into every slot
+(:func:`~skill_library.tracking.duplicate_first_frame`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from hetskills_runtime.motion.library import MotionLibrary
+from hetskills_runtime.sim.model import SimConfig
+from hetskills_runtime.sim.tasks.tracking import TrackingConfig, TrackingTask
+from skill_library.tracking import duplicate_first_frame
+
+from .tracking_stage import TrackingPolicy
+
+FAILURE_DISTANCE = 0.5  # m, mean body error (paper)
+
+
+@dataclass
+class ClipResult:
+    clip_id: str
+    frames: int
+    success: bool
+    mpjpe_mm: float
+    max_error_m: float
+    faulted: bool = False
+
+
+def _mean(values: list[float], weights: list[int]) -> float:
+    total = sum(weights)
+    return sum(v * w for v, w in zip(values, weights)) / total if total else float("nan")
+
+
+@dataclass
+class TrackingEval:
+    split: str
+    steps: int
+    clips: list[ClipResult]
+    success_rate: float
+    mpjpe_mm: float  # mean over all frames of all clips
+    mpjpe_success_mm: float  # mean over all frames of the successful clips (nan when none)
+    wall_time_s: float
+    extra: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_clips(cls, split: str, steps: int, clips: list[ClipResult], wall_time_s: float, extra: dict | None = None) -> "TrackingEval":
+        frames = [c.frames for c in clips]
+        ok = [c for c in clips if c.success]
+        return cls(
+            split=split, steps=steps, clips=clips,
+            success_rate=len(ok) / len(clips) if clips else float("nan"),
+            mpjpe_mm=_mean([c.mpjpe_mm for c in clips], frames),
+            mpjpe_success_mm=_mean([c.mpjpe_mm for c in ok], [c.frames for c in ok]),
+            wall_time_s=wall_time_s, extra=dict(extra or {}),
+        )
+
+    def to_dict(self) -> dict:
+        def clean(x):
+            if isinstance(x, float) and not math.isfinite(x):
+                return None
+            if isinstance(x, dict):
+                return {k: clean(v) for k, v in x.items()}
+            if isinstance(x, list):
+                return [clean(v) for v in x]
+            return x
+
+        return clean(asdict(self))
+
+    def worst(self, n: int | None = None) -> list[ClipResult]:
+        ranked = sorted(self.clips, key=lambda c: (-c.max_error_m, c.clip_id))
+        return ranked if n is None else ranked[:n]
+
+    def table(self, worst: int = 20):
+        from rich.table import Table
+
+        shown = self.worst(worst)
+        table = Table(title=f"tracking, {self.split} split, {self.steps}-step: worst {len(shown)} of {len(self.clips)} clips", show_edge=False)
+        for col, justify in (("clip", "left"), ("frames", "right"), ("result", "left"), ("MPJPE mm", "right"), ("max err m", "right")):
+            table.add_column(col, justify=justify)
+        for c in shown:
+            result = "[green]ok[/]" if c.success else ("[red]fault[/]" if c.faulted else "[red]fail[/]")
+            table.add_row(c.clip_id, str(c.frames), result, f"{c.mpjpe_mm:.0f}", f"{c.max_error_m:.3f}")
+        return table
+
+    def summary(self) -> str:
+        ok = sum(c.success for c in self.clips)
+        succ = "n/a" if not math.isfinite(self.mpjpe_success_mm) else f"{self.mpjpe_success_mm:.1f} mm"
+        return (f"{self.split} split, {self.steps}-step inference: success {100 * self.success_rate:.1f}% ({ok}/{len(self.clips)} clips), "
+                f"MPJPE {self.mpjpe_mm:.1f} mm (successful clips {succ}); {self.wall_time_s:.1f} s")
+
+
+# -- acting ----------------------------------------------------------------------------
+def _act(policy: TrackingPolicy, obs: Tensor, steps: int) -> Tensor:
+    if steps == 1:
+        k = policy.encoder.config.future_frames
+        proprio, goal, prev = policy.split(obs)
+        obs = torch.cat([proprio, duplicate_first_frame(goal, k), prev], dim=-1)
+    action, _ = policy(obs)
+    return action
+
+
+def _check_steps(policy: TrackingPolicy, steps: int) -> None:
+    if steps not in (1, 2):
+        raise ValueError(f"steps must be 1 or 2, got {steps}")
+    if steps == 2 and policy.encoder.config.future_frames < 2:
+        raise ValueError(f"2-step inference needs a policy with 2 future frames (this one has {policy.encoder.config.future_frames})")
+
+
+def _sim_config(policy: TrackingPolicy, sim: SimConfig | None) -> SimConfig:
+    return sim if sim is not None else getattr(policy, "sim_config", None) or SimConfig()
+
+
+@torch.no_grad()
+def evaluate_tracking(
+    policy: TrackingPolicy,
+    library: MotionLibrary,
+    *,
+    steps: int = 2,
+    num_envs: int = 32,
+    backend: str = "mujoco",
+    sim: SimConfig | None = None,
+    failure_distance: float = FAILURE_DISTANCE,
+    split: str | None = None,
+    progress=None,
+) -> TrackingEval:
+    """Track every clip of ``library`` from its first frame to its end (see the module doc).
+
+    ``sim`` defaults to ``policy.sim_config`` (set by the loaders) or :class:`SimConfig`;
+    ``progress(done, total)`` is called after each chunk of clips.
+    """
+    _check_steps(policy, steps)
+    start = time.perf_counter()
+    was_training = policy.training
+    policy.eval()
+    n_clips = len(library)
+    n = min(num_envs, n_clips)
+    cfg = TrackingConfig(
+        num_envs=n, backend=backend, future_frames=policy.encoder.config.future_frames, rsi_probability=0.0,
+        termination_distance=1e9, max_episode_seconds=1e9, sim=_sim_config(policy, sim),
+    )
+    task = TrackingTask(library, cfg)
+    results: list[ClipResult] = []
+    try:
+        for first in range(0, n_clips, n):
+            clips = torch.arange(first, min(first + n, n_clips))
+            k = len(clips)
+            ids = torch.arange(k)
+            obs = task.reset(ids, clips, torch.zeros(k)).flat()
+            active = torch.zeros(n, dtype=torch.bool)
+            active[:k] = True
+            faulted = torch.zeros(n, dtype=torch.bool)
+            errors: list[list[float]] = [[] for _ in range(k)]
+            while active.any():
+                o, _, _, _, info = task.step(_act(policy, obs, steps))
+                obs = o.flat()
+                err, fault = info["mean_body_error"], info["faulted"]
+                for i in (active & ~fault).nonzero().flatten().tolist():
+                    errors[i].append(float(err[i]))
+                done = torch.zeros(n, dtype=torch.bool)
+                if "done_ids" in info:
+                    done[info["done_ids"]] = True
+                faulted |= active & fault  # the backend reset a faulted env: its clip ends as a failure
+                active &= ~(done | fault)
+            for i in range(k):
+                e = np.asarray(errors[i], dtype=np.float64)
+                bad = bool(faulted[i]) or not np.isfinite(e).all()
+                max_err = float(e.max()) if len(e) else 0.0
+                results.append(ClipResult(
+                    clip_id=library.ids[int(clips[i])], frames=len(e), success=not bad and max_err <= failure_distance,
+                    mpjpe_mm=float(e.mean() * 1000) if len(e) else 0.0, max_error_m=max_err, faulted=bool(faulted[i]),
+                ))
+            if progress is not None:
+                progress(len(results), n_clips)
+    finally:
+        task.close()
+        policy.train(was_training)
+    split = split if split is not None else _library_split(library)
+    return TrackingEval.from_clips(split, steps, results, time.perf_counter() - start, {"num_envs": n, "backend": backend})
+
+
+def _library_split(library: MotionLibrary) -> str:
+    splits = sorted({e.split for e in library.entries})
+    return splits[0] if len(splits) == 1 else "+".join(splits)
+
+
+@torch.no_grad()
+def track_clip(
+    policy: TrackingPolicy,
+    library: MotionLibrary,
+    clip_id: str,
+    *,
+    seconds: float | None = None,
+    steps: int = 2,
+    backend: str = "mujoco",
+    sim: SimConfig | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One clip from its first frame: simulated qpos (T, 76), reference qpos (T, 76) and the
+    mean body error (T,) in metres per control step (qpos: root pos, root quat wxyz, hinges)."""
+    _check_steps(policy, steps)
+    index = library.index_of(clip_id)
+    was_training = policy.training
+    policy.eval()
+    cfg = TrackingConfig(
+        num_envs=1, backend=backend, future_frames=policy.encoder.config.future_frames, rsi_probability=0.0,
+        termination_distance=1e9, max_episode_seconds=1e9, sim=_sim_config(policy, sim),
+    )
+    task = TrackingTask(library, cfg)
+    duration = float(library.durations[index]) if seconds is None else min(seconds, float(library.durations[index]))
+    count = max(1, math.ceil(duration / task.dt - 1e-6))
+    sim_q, ref_q, err = [], [], []
+    try:
+        obs = task.reset(torch.tensor([0]), torch.tensor([index]), torch.zeros(1)).flat()
+        for _ in range(count):
+            # TrackingTask.step without reward and episode handling (it would reset the env at the clip end)
+            action = _act(policy, obs, steps)
+            task.readout = r = task.sim.step(action)
+            task.time += task.dt
+            task.elapsed += task.dt
+            task.prev_action = action.clone()
+            if bool(r.faulted[0]):
+                break
+            ref = task.reference()
+            err.append(float((r.body_pos[0] - ref.body_pos[0]).norm(dim=-1).mean()))
+            sim_q.append(_qpos(r.body_pos[0, 0], r.body_rot[0, 0], r.hinge_pos[0]))
+            ref_q.append(_qpos(ref.root_pos[0], ref.root_rot[0], ref.hinge_pos[0]))
+            obs = task.observe().flat()
+    finally:
+        task.close()
+        policy.train(was_training)
+    return np.asarray(sim_q).reshape(-1, 76), np.asarray(ref_q).reshape(-1, 76), np.asarray(err)
+
+
+def _qpos(root_pos: Tensor, root_rot: Tensor, hinges: Tensor) -> np.ndarray:
+    return np.concatenate([root_pos.double().numpy(), root_rot.double().numpy(), hinges.double().numpy()])
+
+
+# -- loading ---------------------------------------------------------------------------
+def policy_from_checkpoint(path: str | Path) -> TrackingPolicy:
+    """The policy of a trainer ``checkpoint.pt`` (built from its saved config), in eval mode.
+
+    ``policy.sim_config`` is set to the training run's :class:`SimConfig`. Raises
+    :class:`FileNotFoundError` for a missing file, :class:`ValueError` for an unreadable one.
+    """
+    from skill_library.tracking import TrackingEncoder
+
+    from hetskills_runtime.decoder import SharedDecoder
+
+    from .config import from_dict
+    from .tracking_stage import TrackingTrainConfig
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / "checkpoint.pt"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no trainer checkpoint here")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+        cfg = from_dict(TrackingTrainConfig, state["config"], where=str(path))
+        policy = TrackingPolicy(TrackingEncoder(cfg.encoder), SharedDecoder(cfg.decoder))
+        policy.load_state_dict(state["policy"])
+    except (KeyError, RuntimeError, ValueError, TypeError, OSError, EOFError) as exc:
+        raise ValueError(f"{path}: not a usable tracking checkpoint ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from exc
+    policy.sim_config = cfg.sim
+    return policy.eval()
+
+
+def policy_from_skills(root: str | Path | None = None) -> TrackingPolicy:
+    """The shared decoder and the tracking skill from a skill folder (default: the registry's
+    root), checked to belong together. Raises the registry's ``CheckpointError`` /
+    ``MissingCheckpointError``."""
+    from skill_library.registry import check_compatible, load_decoder, load_skill
+
+    decoder, decoder_manifest = load_decoder(root, frozen=True)
+    encoder, skill_manifest = load_skill("tracking", root)
+    check_compatible(decoder_manifest, skill_manifest)
+    policy = TrackingPolicy(encoder, decoder)
+    sim = (skill_manifest.get("training") or {}).get("config", {}).get("sim")
+    if isinstance(sim, dict):
+        try:
+            from .config import from_dict
+
+            policy.sim_config = from_dict(SimConfig, sim, where="manifest.training.config.sim")
+        except (ValueError, TypeError):
+            pass
+    return policy.eval()
