@@ -333,6 +333,74 @@ def track(
     )
 
 
+# -- re-rendering program recordings (MCAP) ------------------------------------------------
+@app.command("render")
+def render(
+    recording: Path = typer.Argument(..., help="program recording (.mcap) written by McapRecorder"),
+    out: Path = typer.Option(..., "--out", help="MP4 to write"),
+    env: int = typer.Option(0, "--env", min=0, help="environment to render"),
+    width: int = typer.Option(640, "--width"),
+    height: int = typer.Option(480, "--height"),
+    fps: Optional[float] = typer.Option(None, "--fps", help="video frame rate (default: the recording's)"),
+    no_scene: bool = typer.Option(False, "--no-scene", help="draw the humanoid only, without the recorded scene objects"),
+) -> None:
+    """Re-render one environment of a program recording (its /humanoid/qpos frames) to MP4."""
+    from .record.replay import read_recording, render_recording
+
+    try:
+        rec = read_recording(recording)
+        if env not in rec.qpos:
+            fail(f"{recording}: no /humanoid/qpos frames for env {env} (envs with frames: {', '.join(map(str, rec.envs)) or 'none'})")
+        columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
+        with Progress(*columns, console=console, transient=True) as bar:
+            task = bar.add_task("rendering", total=rec.qpos[env].num_frames)
+            path = render_recording(recording, out, env=env, width=width, height=height, fps=fps, scene=not no_scene,
+                                    progress=lambda done, total: bar.update(task, completed=done))
+    except (FileNotFoundError, KeyError, ValueError) as exc:
+        fail(str(exc).strip("'\""))
+    track = rec.qpos[env]
+    note = "" if rec.status == "complete" else f" (recording status: {rec.status})"
+    console.print(f"wrote {path}: {track.num_frames} frames of env {env} at {fps or track.fps:.3g} fps{note}", highlight=False, soft_wrap=True)
+
+
+# -- skill programs: schema and validation ---------------------------------------------------
+
+
+@app.command("schema")
+def schema(
+    out: Optional[Path] = typer.Option(None, "--out", help="file to write (default: schemas/program.schema.json of the repository)"),
+) -> None:
+    """Write the program JSON Schema generated from the models (checked in as schemas/program.schema.json)."""
+    from .program.loader import SCHEMA_PATH, schema_text
+
+    path = out or SCHEMA_PATH
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = schema_text()
+    changed = not path.is_file() or path.read_text() != text
+    path.write_text(text)
+    console.print(f"wrote {path}" + ("" if changed else " (unchanged)"), highlight=False)
+
+
+@app.command("validate")
+def validate(programs: list[Path] = typer.Argument(..., help="program YAML files")) -> None:
+    """Validate programs (schema, models, then the compile checks); 'ok' per valid file, located
+    one-line messages and exit code 2 otherwise."""
+    from .program.validate import ProgramError, validate_file
+
+    bad = 0
+    for path in programs:
+        try:
+            validate_file(path)
+        except ProgramError as exc:
+            bad += 1
+            for line in str(exc).splitlines():
+                err_console.print(line, markup=False, highlight=False, soft_wrap=True)
+            continue
+        console.print(f"{path}: ok", markup=False, highlight=False, soft_wrap=True)
+    if bad:
+        raise typer.Exit(2)
+
+
 def main() -> None:  # pragma: no cover
     app(prog_name="hetskills")
 

@@ -7,7 +7,8 @@ body position error (mean over the 24 bodies of ``|sim - ref|``, global) exceeds
 faults. MPJPE is the mean over frames of that error, in millimetres. ``frames`` counts the
 evaluated control steps (the reset frame itself is not scored): ``ceil(duration / dt)``.
 
-Clips are batched over environments, ``num_envs`` at a time. ``steps=1`` evaluates 1-step
+Clips are batched over ``num_envs`` environments; an environment that finishes a clip
+starts the next pending one (results do not depend on ``num_envs``). ``steps=1`` evaluates 1-step
 inference: the goal's first future frame is duplicated into every slot
 (:func:`~skill_library.tracking.duplicate_first_frame`).
 """
@@ -156,41 +157,54 @@ def evaluate_tracking(
         termination_distance=1e9, max_episode_seconds=1e9, sim=_sim_config(policy, sim),
     )
     task = TrackingTask(library, cfg)
-    results: list[ClipResult] = []
+    done_clips: dict[int, ClipResult] = {}
+    pending = list(range(n_clips))  # a queue: an env that finishes its clip starts the next one
+    slot = [-1] * n  # clip index each env is tracking, -1 when idle
+    errors: list[list[float]] = [[] for _ in range(n)]
+
+    def begin(envs: list[int]) -> Tensor:
+        clips = [pending.pop(0) for _ in envs]
+        for e, c in zip(envs, clips):
+            slot[e], errors[e] = c, []
+        return task.reset(torch.tensor(envs), torch.tensor(clips), torch.zeros(len(envs))).flat()
+
+    def finish(e: int, faulted: bool) -> None:
+        err = np.asarray(errors[e], dtype=np.float64)
+        bad = faulted or not np.isfinite(err).all()
+        max_err = float(err.max()) if len(err) else 0.0
+        done_clips[slot[e]] = ClipResult(
+            clip_id=library.ids[slot[e]], frames=len(err), success=not bad and max_err <= failure_distance,
+            mpjpe_mm=float(err.mean() * 1000) if len(err) else 0.0, max_error_m=max_err, faulted=faulted,
+        )
+        slot[e] = -1
+        if progress is not None:
+            progress(len(done_clips), n_clips)
+
     try:
-        for first in range(0, n_clips, n):
-            clips = torch.arange(first, min(first + n, n_clips))
-            k = len(clips)
-            ids = torch.arange(k)
-            obs = task.reset(ids, clips, torch.zeros(k)).flat()
-            active = torch.zeros(n, dtype=torch.bool)
-            active[:k] = True
-            faulted = torch.zeros(n, dtype=torch.bool)
-            errors: list[list[float]] = [[] for _ in range(k)]
-            while active.any():
-                o, _, _, _, info = task.step(_act(policy, obs, steps))
-                obs = o.flat()
-                err, fault = info["mean_body_error"], info["faulted"]
-                for i in (active & ~fault).nonzero().flatten().tolist():
-                    errors[i].append(float(err[i]))
-                done = torch.zeros(n, dtype=torch.bool)
-                if "done_ids" in info:
-                    done[info["done_ids"]] = True
-                faulted |= active & fault  # the backend reset a faulted env: its clip ends as a failure
-                active &= ~(done | fault)
-            for i in range(k):
-                e = np.asarray(errors[i], dtype=np.float64)
-                bad = bool(faulted[i]) or not np.isfinite(e).all()
-                max_err = float(e.max()) if len(e) else 0.0
-                results.append(ClipResult(
-                    clip_id=library.ids[int(clips[i])], frames=len(e), success=not bad and max_err <= failure_distance,
-                    mpjpe_mm=float(e.mean() * 1000) if len(e) else 0.0, max_error_m=max_err, faulted=bool(faulted[i]),
-                ))
-            if progress is not None:
-                progress(len(results), n_clips)
+        obs = begin(list(range(n)))
+        while any(c >= 0 for c in slot):
+            o, _, _, _, info = task.step(_act(policy, obs, steps))
+            obs = o.flat()
+            err, fault = info["mean_body_error"].tolist(), info["faulted"].tolist()
+            done = set(info["done_ids"].tolist()) if "done_ids" in info else set()
+            restart = []
+            for e in range(n):
+                if slot[e] < 0:
+                    continue  # idle (the queue is empty): stepped along, ignored
+                if fault[e]:  # the backend reset a faulted env: its clip ends as a failure
+                    finish(e, True)
+                else:
+                    errors[e].append(err[e])
+                    if e in done:  # truncated at the clip end (the task already reset it elsewhere)
+                        finish(e, False)
+                if slot[e] < 0 and pending:
+                    restart.append(e)
+            if restart:
+                obs = begin(restart)
     finally:
         task.close()
         policy.train(was_training)
+    results = [done_clips[i] for i in range(n_clips)]
     split = split if split is not None else _library_split(library)
     return TrackingEval.from_clips(split, steps, results, time.perf_counter() - start, {"num_envs": n, "backend": backend})
 

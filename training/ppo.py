@@ -29,6 +29,7 @@ class PPOConfig:
     lambda_mr: float = 1e-3
     lambda_ar: float = 5e-3
     ar_phi: float = 0.99
+    desired_kl: float | None = 0.01  # adaptive policy learning rate (rsl_rl's schedule); None = fixed
 
 
 def gaussian_log_prob(actions: Tensor, mean: Tensor, log_std: float) -> Tensor:
@@ -104,6 +105,10 @@ def ppo_update(policy: nn.Module, critic: nn.Module, policy_opt, critic_opt, sto
             ar = (zp - cfg.ar_phi * prev).norm(dim=-1).sum(-1)
             l_ar = (ar * mb["has_prev"]).sum() / mb["has_prev"].sum().clamp_min(1.0)
             loss = policy_loss + cfg.lambda_mr * l_mr + cfg.lambda_ar * l_ar
+            with torch.no_grad():
+                kl = (mb["log_probs"] - log_prob).mean()
+            if cfg.desired_kl is not None:
+                _adapt_learning_rate(policy_opt, float(kl), cfg.desired_kl)
             policy_opt.zero_grad()
             loss.backward()
             nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
@@ -116,8 +121,18 @@ def ppo_update(policy: nn.Module, critic: nn.Module, policy_opt, critic_opt, sto
             critic_opt.step()
             with torch.no_grad():
                 clipped = ((ratio - 1).abs() > cfg.clip).float().mean()
-                kl = (mb["log_probs"] - log_prob).mean()
             for name, value in (("policy_loss", policy_loss), ("value_loss", value_loss), ("latent_magnitude", l_mr), ("latent_ar", l_ar), ("clip_fraction", clipped), ("approx_kl", kl)):
                 sums[name] = sums.get(name, 0.0) + float(value.detach())
             batches += 1
-    return {k: v / batches for k, v in sums.items()}
+    out = {k: v / batches for k, v in sums.items()}
+    out["policy_lr"] = policy_opt.param_groups[0]["lr"]
+    return out
+
+
+def _adapt_learning_rate(optimizer, kl: float, desired: float, low: float = 1e-6, high: float = 1e-3) -> None:
+    """Shrink the step when the policy moved too far (KL above twice the target), grow it when it barely moved."""
+    for group in optimizer.param_groups:
+        if kl > 2.0 * desired:
+            group["lr"] = max(low, group["lr"] / 1.5)
+        elif 0.0 < kl < desired / 2.0:
+            group["lr"] = min(high, group["lr"] * 1.5)

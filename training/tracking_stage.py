@@ -88,12 +88,16 @@ class TrackingTrainConfig:
     critic_hidden: list[int] = field(default_factory=lambda: [512, 256])
     decoder: DecoderConfig = field(default_factory=DecoderConfig)
     encoder: TrackingEncoderConfig = field(default_factory=TrackingEncoderConfig)
-    ppo: PPOConfig = field(default_factory=lambda: PPOConfig(policy_lr=1e-4, critic_lr=3e-4))
+    ppo: PPOConfig = field(default_factory=lambda: PPOConfig(policy_lr=5e-5, critic_lr=3e-4))
     sim: SimConfig = field(default_factory=SimConfig)
     reward: TrackingRewardConfig = field(default_factory=TrackingRewardConfig)
     rsi_probability: float = 0.8
     termination_distance: float = 0.5
     max_episode_seconds: float = 10.0
+    # Warm start (before PPO, on a fresh run): regress the policy onto the kinematic
+    # "expert" action = the next reference frame's hinge angles, on states visited by it.
+    warmstart_env_steps: int = 0
+    warmstart_epochs: int = 20
 
 
 def _rank_world() -> tuple[int, int]:
@@ -187,8 +191,6 @@ class TrackingTrainer:
         obs = self.obs
         std = float(torch.exp(torch.tensor(cfg.action_log_std)))
         for _ in range(cfg.steps_per_env):
-            self.policy.update_normalizers(obs)
-            self.critic.norm.update(obs)
             mean, z = self.policy(obs)
             action = mean + std * torch.randn(mean.shape, generator=self.generator)
             log_prob = gaussian_log_prob(action, mean, cfg.action_log_std)
@@ -224,8 +226,43 @@ class TrackingTrainer:
             self.ep_reward[done] = 0
             self.ep_length[done] = 0
 
+    def warm_start(self, log=None) -> float:
+        """Behaviour cloning of the PD-to-next-reference-frame action; returns the final MSE (rad^2)."""
+        cfg = self.cfg
+        obs_list, target_list = [], []
+        obs = self.task.reset().flat()
+        with torch.no_grad():
+            for _ in range(cfg.warmstart_env_steps):
+                self.policy.update_normalizers(obs)
+                self.critic.norm.update(obs)
+                target = self.task.reference(1).hinge_pos
+                obs_list.append(obs)
+                target_list.append(target)
+                noise = 0.05 * torch.randn(target.shape, generator=self.generator)
+                obs = self.task.step(target + noise)[0].flat()
+        data, targets = torch.cat(obs_list), torch.cat(target_list)
+        opt = torch.optim.Adam(self.policy.parameters(), lr=1e-3)
+        batch = 512
+        loss = torch.tensor(0.0)
+        for epoch in range(cfg.warmstart_epochs):
+            order = torch.randperm(len(data), generator=self.generator)
+            for k in range(0, len(data), batch):
+                idx = order[k : k + batch]
+                mean, z = self.policy_ddp(data[idx])
+                latent = (z.reshape(len(idx), self.policy.num_parts, -1) ** 2).sum(-1).sum(-1).mean()
+                loss = ((mean - targets[idx]) ** 2).mean() + self.cfg.ppo.lambda_mr * latent
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+            if log and self.rank == 0:
+                log({"warmstart_epoch": epoch + 1, "bc_mse": float(loss.detach())})
+        self.samples += len(data) * self.world
+        return float(loss.detach())
+
     def train(self, iterations: int | None = None, log=None) -> dict:
         total = iterations if iterations is not None else self.cfg.iterations
+        if self.iteration == 0 and self.cfg.warmstart_env_steps > 0:
+            self.warm_start(log)
         self.obs = self.task.reset().flat()
         n = self.cfg.num_envs
         self.prev_z = torch.zeros(n, self.cfg.decoder.num_parts * self.cfg.decoder.latent_dim)
@@ -238,6 +275,12 @@ class TrackingTrainer:
             self.collect()
             collect_s = time.time() - start
             update = ppo_update(self.policy_ddp, self.critic_ddp, self.policy_opt, self.critic_opt, self.storage, self.cfg.ppo, self.generator)
+            # Normalizer statistics move only between iterations: with a 0.055 rad action std,
+            # a shift during collection would make the stored log-probabilities stale.
+            with torch.no_grad():
+                batch = self.storage.obs.flatten(0, 1)
+                self.policy.update_normalizers(batch)
+                self.critic.norm.update(batch)
             self.iteration += 1
             self.wall_time += time.time() - start
             stats = {"iteration": self.iteration, "samples": self.samples, "wall_time_s": round(self.wall_time, 1),

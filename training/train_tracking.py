@@ -49,6 +49,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{cfg.num_envs} envs x {trainer.world} ranks, out {cfg.out}", flush=True)
 
     def log(stats: dict) -> None:
+        if "warmstart_epoch" in stats:
+            print(f"warm start epoch {stats['warmstart_epoch']}: bc_mse={stats['bc_mse']:.4g}", flush=True)
+            return
         keys = ("iteration", "samples", "samples_per_s", "mean_reward", "episode_length", "failure_rate", "value_loss", "approx_kl")
         print("  ".join(f"{k}={stats[k]:.4g}" if isinstance(stats.get(k), float) else f"{k}={stats.get(k)}" for k in keys if k in stats), flush=True)
 

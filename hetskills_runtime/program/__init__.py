@@ -1,0 +1,1 @@
+"""Skill programs: models, YAML loader with located errors, Python builder, validation."""

@@ -1,0 +1,93 @@
+"""Tracking evaluation (training/eval_tracking.py) and its CLI, with a tiny untrained policy."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from hetskills_runtime.cli import app
+from hetskills_runtime.decoder import DecoderConfig, SharedDecoder
+from hetskills_runtime.motion.clip import MotionClip
+from hetskills_runtime.motion.library import MotionLibrary
+from hetskills_runtime.sim.model import SimConfig, SimModel
+from skill_library.tracking import TrackingEncoder, TrackingEncoderConfig
+from training.eval_tracking import evaluate_tracking, track_clip
+from training.tracking_stage import TrackingPolicy
+
+FPS = 30.0
+
+
+def clip(name: str, seconds: float, speed: float = 0.0) -> MotionClip:
+    n = int(round(seconds * FPS)) + 1
+    rot = np.zeros((n, 24, 4), np.float32)
+    rot[..., 0] = 1
+    root = np.zeros((n, 3), np.float32)
+    root[:, 2] = SimModel().standing_height
+    root[:, 0] = speed * np.arange(n) / FPS
+    return MotionClip(FPS, root, rot, name)
+
+
+@pytest.fixture(scope="module")
+def library():
+    return MotionLibrary.from_clips([clip("stand", 1.0), clip("move", 1.5, speed=1.5)])
+
+
+@pytest.fixture(scope="module")
+def policy():
+    torch.manual_seed(0)
+    decoder = SharedDecoder(DecoderConfig(latent_dim=8, state_feature_dim=32, state_hidden=[32], controller_hidden=[32]))
+    encoder = TrackingEncoder(TrackingEncoderConfig(latent_dim=8, hidden=[32]))
+    return TrackingPolicy(encoder, decoder)
+
+
+def _frames(seconds: float) -> int:
+    return round(seconds / SimConfig().control_dt)
+
+
+@pytest.mark.parametrize("steps", [1, 2])
+def test_every_clip_is_tracked_to_its_end_and_the_moving_one_fails(policy, library, steps):
+    result = evaluate_tracking(policy, library, steps=steps, num_envs=2)
+    assert result.steps == steps and result.split == "train"
+    assert [c.clip_id for c in result.clips] == ["stand", "move"]
+    assert [c.frames for c in result.clips] == [_frames(1.0), _frames(1.5)]
+    stand, move = result.clips
+    # The reference root leaves at 1.5 m/s; the humanoid stays put: the mean body error passes 0.5 m.
+    assert not move.success and move.max_error_m > 0.5
+    for c in result.clips:
+        assert c.success == (c.max_error_m <= 0.5) and c.mpjpe_mm <= 1000 * c.max_error_m + 1e-6
+    assert result.success_rate == sum(c.success for c in result.clips) / 2
+    total = sum(c.frames for c in result.clips)
+    assert math.isclose(result.mpjpe_mm, sum(c.mpjpe_mm * c.frames for c in result.clips) / total, rel_tol=1e-9)
+    if stand.success:
+        assert math.isclose(result.mpjpe_success_mm, stand.mpjpe_mm, rel_tol=1e-9)
+    else:
+        assert math.isnan(result.mpjpe_success_mm) and result.to_dict()["mpjpe_success_mm"] is None
+    d = result.to_dict()
+    assert len(d["clips"]) == 2 and d["clips"][1]["clip_id"] == "move"
+    assert result.worst()[0].clip_id == "move"
+    assert result.table(worst=1).row_count == 1
+
+
+def test_results_do_not_depend_on_the_number_of_envs_and_match_a_single_run(policy, library):
+    one = evaluate_tracking(policy, library, num_envs=1)  # clips one after another in the same env
+    both = evaluate_tracking(policy, library, num_envs=8)
+    for a, b in zip(one.clips, both.clips):
+        assert a.frames == b.frames and math.isclose(a.max_error_m, b.max_error_m, rel_tol=1e-4, abs_tol=1e-5)
+    sim_q, ref_q, err = track_clip(policy, library, "move")
+    assert sim_q.shape == ref_q.shape == (_frames(1.5), 76) and len(err) == _frames(1.5)
+    assert math.isclose(err.max(), both.clips[1].max_error_m, rel_tol=1e-4, abs_tol=1e-5)
+
+
+def test_eval_cli_with_a_missing_checkpoint_says_so_in_one_line(tmp_path):
+    result = CliRunner().invoke(app, ["eval", "tracking", "--split", "test", "--checkpoint", str(tmp_path / "nope" / "checkpoint.pt")])
+    assert result.exit_code == 2
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and "checkpoint" in lines[0] and "Traceback" not in result.output
+
+
+def test_track_cli_with_missing_skills_exits_2(tmp_path):
+    result = CliRunner().invoke(app, ["track", "some_clip", "--out", str(tmp_path / "run.mp4"), "--skills", str(tmp_path)])
+    assert result.exit_code == 2
+    assert len([line for line in result.output.splitlines() if line.strip()]) == 1
