@@ -7,7 +7,7 @@
   collect   the rollout part alone (samples/s of collect time)
   env       TrackingTask.step with the reference hinge angles as PD targets, no networks
 
-    python benchmarks/train_throughput.py [--sizes 16 64] [--iterations 4] [--library DIR]
+    python benchmarks/train_throughput.py [--sizes 16 64] [--iterations 3] [--library DIR]
 
 Prints a table and writes benchmarks/results/train_throughput.json (with machine info and
 the load average, since a shared machine skews the numbers).
@@ -84,8 +84,8 @@ def main() -> None:
     parser.add_argument("--split", default="train")
     parser.add_argument("--config", type=Path, default=CPU_CONFIG, help="training config (networks, PPO settings)")
     parser.add_argument("--sizes", type=int, nargs="+", default=[16, 64])
-    parser.add_argument("--iterations", type=int, default=4, help="training iterations per size (the first is not timed)")
-    parser.add_argument("--env-seconds", type=float, default=5.0, help="timing window of the env-only measurement")
+    parser.add_argument("--iterations", type=int, default=3, help="training iterations per size (the first is not timed)")
+    parser.add_argument("--env-seconds", type=float, default=3.0, help="timing window of the env-only measurement")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "train_throughput.json")
     args = parser.parse_args()
     if args.iterations < 2:

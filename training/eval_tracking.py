@@ -8,8 +8,9 @@ faults. MPJPE is the mean over frames of that error, in millimetres. ``frames`` 
 evaluated control steps (the reset frame itself is not scored): ``ceil(duration / dt)``.
 
 Clips are batched over ``num_envs`` environments; an environment that finishes a clip
-starts the next pending one (results do not depend on ``num_envs``). ``steps=1`` evaluates 1-step
-inference: the goal's first future frame is duplicated into every slot
+starts the next pending one, so results do not depend on ``num_envs`` (up to float
+rounding in the batched networks). ``steps=1`` evaluates 1-step inference: the goal's
+first future frame is duplicated into every slot
 (:func:`~skill_library.tracking.duplicate_first_frame`).
 """
 

@@ -23,6 +23,18 @@ def _side_offset(clip: MotionClip) -> np.ndarray:
     return COMPARE_DISTANCE * (left / norm if norm > 1e-6 else np.array([0.0, 1.0, 0.0]))
 
 
+def _drop_static_roots(positions: np.ndarray, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Removes joints that never move but have children (e.g. Bandai Namco's ``joint_Root``
+    pinned at the origin), which would draw a bone across the scene."""
+    static = positions.std(axis=0).max(axis=-1) < 1e-6
+    has_children = np.isin(np.arange(len(parents)), parents)
+    keep = ~(static & has_children)
+    index = -np.ones(len(parents), dtype=int)
+    index[keep] = np.arange(keep.sum())
+    new_parents = np.array([index[p] if p >= 0 and keep[p] else -1 for p in parents[keep]])
+    return positions[:, keep], new_parents
+
+
 def render_library_clip(library: Path, clip_id: str, out: Path, *, compare: bool = False, width: int = 640, height: int = 480) -> Path:
     from ..record.video import RenderOptions, SkeletonOverlay, render_clip
 
@@ -36,6 +48,7 @@ def render_library_clip(library: Path, clip_id: str, out: Path, *, compare: bool
             raise FileNotFoundError(f"{record_path}: clip '{clip_id}' has no source skeleton to compare (it was not retargeted)")
         with np.load(record_path) as rec:
             src_pos, parents, src_fps = rec["source_positions"], rec["source_parents"], float(rec["fps"])
+        src_pos, parents = _drop_static_roots(src_pos, parents)
         offset = _side_offset(clip)
         frames = np.clip(np.round(np.arange(clip.num_frames) / clip.fps * src_fps).astype(int), 0, len(src_pos) - 1)
         overlays = [[SkeletonOverlay(src_pos[f] + offset, parents, radius=0.025)] for f in frames]

@@ -325,7 +325,8 @@ class _SchemaErrors:
             return [(path, False, f"expected {self.describe(schema)}, got {_got(inst)}")]
         if v in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"):
             op = {"minimum": ">=", "maximum": "<=", "exclusiveMinimum": ">", "exclusiveMaximum": "<"}[v]
-            return [(path, False, f"expected a number {op} {vv:g}, got {_got(inst)}")]
+            what = "an integer" if schema.get("type") == "integer" else "a number"
+            return [(path, False, f"expected {what} {op} {vv:g}, got {_got(inst)}")]
         if v in ("minItems", "maxItems"):
             lo, hi = schema.get("minItems"), schema.get("maxItems")
             n = len(inst)
