@@ -7,7 +7,7 @@
   collect   the rollout part alone (samples/s of collect time)
   env       TrackingTask.step with the reference hinge angles as PD targets, no networks
 
-    python benchmarks/train_throughput.py [--sizes 16 64] [--iterations 3] [--library DIR]
+    python benchmarks/train_throughput.py [--sizes 16 64] [--iterations 3] [--threads T] [--library DIR]
 
 Prints a table and writes benchmarks/results/train_throughput.json (with machine info and
 the load average, since a shared machine skews the numbers).
@@ -86,11 +86,14 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[16, 64])
     parser.add_argument("--iterations", type=int, default=3, help="training iterations per size (the first is not timed)")
     parser.add_argument("--env-seconds", type=float, default=3.0, help="timing window of the env-only measurement")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice; 1 can be much faster on a busy machine)")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "train_throughput.json")
     args = parser.parse_args()
     if args.iterations < 2:
         parser.error("--iterations must be at least 2 (the first one is not timed)")
 
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
     start = time.perf_counter()
     cfg = load_train_config(args.config)
     library_dir = args.library or (Path(cfg.library) if cfg.library else default_library_dir())

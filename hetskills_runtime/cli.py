@@ -382,23 +382,94 @@ def schema(
 
 
 @app.command("validate")
-def validate(programs: list[Path] = typer.Argument(..., help="program YAML files")) -> None:
-    """Validate programs (schema, models, then the compile checks); 'ok' per valid file, located
-    one-line messages and exit code 2 otherwise."""
+def validate(
+    programs: list[Path] = typer.Argument(..., help="program YAML files"),
+    skills: Optional[Path] = typer.Option(None, "--skills", help="skill checkpoint folder (default: $HETSKILLS_SKILLS or the shipped ones)"),
+    library: Optional[Path] = LibraryOption,
+) -> None:
+    """Validate programs without simulating: schema and models (exit 2 with located one-line
+    messages when invalid), then the compile checks: skills with no checkpoint yet, unknown clips
+    (exit 1 when a valid program cannot run here yet). 'ok' for a program that can run."""
+    from .program.compile import runnable_problems
     from .program.validate import ProgramError, validate_file
 
-    bad = 0
+    invalid = not_runnable = 0
     for path in programs:
         try:
-            validate_file(path)
+            program = validate_file(path)
         except ProgramError as exc:
-            bad += 1
+            invalid += 1
             for line in str(exc).splitlines():
                 err_console.print(line, markup=False, highlight=False, soft_wrap=True)
             continue
-        console.print(f"{path}: ok", markup=False, highlight=False, soft_wrap=True)
-    if bad:
+        problems, _ = runnable_problems(program, skills_root=skills, library_dir=_library_dir(library))
+        if problems:
+            not_runnable += 1
+            console.print(f"{path}: valid; cannot run yet:", markup=False, highlight=False, soft_wrap=True)
+            for line in problems:
+                console.print(f"  {line}", markup=False, highlight=False, soft_wrap=True)
+        else:
+            console.print(f"{path}: ok", markup=False, highlight=False, soft_wrap=True)
+    if invalid:
         raise typer.Exit(2)
+    if not_runnable:
+        raise typer.Exit(1)
+
+
+@app.command("exec")
+def exec_program(
+    program_file: Path = typer.Argument(..., help="program YAML"),
+    out: Path = typer.Option(Path("out/run"), "--out", help="folder for run.mcap, run.mp4 and results.json"),
+    episodes: int = typer.Option(1, "--episodes", min=1, help="episodes run side by side (different seeds)"),
+    seed: int = typer.Option(0, "--seed"),
+    video: bool = typer.Option(False, "--video", help="also write run.mp4 (episode 0)"),
+    backend: str = typer.Option("mujoco", "--backend", help="mujoco or mujoco_warp"),
+    max_unit_seconds: float = typer.Option(60.0, "--max-unit-seconds", help="stop a unit that has not ended after this long"),
+    skills: Optional[Path] = typer.Option(None, "--skills", help="skill checkpoint folder (default: $HETSKILLS_SKILLS or the shipped ones)"),
+    library: Optional[Path] = LibraryOption,
+) -> None:
+    """Run a skill program: one simulation, the shared decoder, the units' encoders swapped in turn."""
+    import json
+
+    from skill_library.checkpoints import CheckpointError
+
+    from .program.compile import CompileError, compile_program
+    from .program.executor import ProgramExecutor
+    from .program.validate import ProgramError, validate_file
+    from .record.mcap_recorder import McapRecorder
+
+    try:
+        program = validate_file(program_file)
+        plan = compile_program(program, skills_root=skills, library_dir=_library_dir(library))
+    except (ProgramError, CompileError, CheckpointError) as exc:
+        for line in str(exc).splitlines():
+            err_console.print(line, markup=False, highlight=False, soft_wrap=True)
+        raise typer.Exit(2)
+    out.mkdir(parents=True, exist_ok=True)
+    mcap_path = out / "run.mcap"
+    columns = (TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn())
+    with Progress(*columns, console=console) as bar, McapRecorder(mcap_path, scene=program.scene, num_envs=episodes) as recorder:
+        tasks = [bar.add_task(f"{i}: {u.name or u.skill} ({u.skill})", total=1.0) for i, u in enumerate(program.units)]
+        executor = ProgramExecutor(plan, episodes=episodes, seed=seed, backend=backend, recorder=recorder,
+                                   max_unit_seconds=max_unit_seconds, progress=lambda i, f: bar.update(tasks[i], completed=f))
+        outcomes = executor.run()
+    table = Table(title=f"{program.name}: {episodes} episode(s)")
+    for col in ("unit", "skill", "ended by", "seconds", "success"):
+        table.add_column(col)
+    for i, unit in enumerate(program.units):
+        rows = [o for o in outcomes if o.index == i]
+        ends = sorted({o.ended_by for o in rows})
+        rate = sum(o.success for o in rows) / len(rows)
+        mean_s = sum(o.seconds for o in rows) / len(rows)
+        table.add_row(rows[0].name, unit.skill, ", ".join(ends), f"{mean_s:.2f}", f"{rate:.0%}" if episodes > 1 else ("yes" if rate else "no"))
+    console.print(table)
+    (out / "results.json").write_text(json.dumps([o.__dict__ for o in outcomes], indent=1))
+    console.print(f"recording: {mcap_path}", highlight=False)
+    if video:
+        from .record.replay import render_recording
+
+        path = render_recording(mcap_path, out / "run.mp4", env=0)
+        console.print(f"video: {path}", highlight=False)
 
 
 def main() -> None:  # pragma: no cover

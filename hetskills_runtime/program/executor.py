@@ -1,0 +1,247 @@
+"""Running a compiled program: one simulation, one frozen shared decoder, encoders swapped per unit.
+
+K episodes run side by side (environment e is episode e; episode 0 starts exactly as
+written, episode e > 0 with hinge angles perturbed by seed + e). Every control step:
+condition features -> the unit's encoder -> latents -> shared decoder -> PD targets ->
+simulation -> recorder -> terminate predicates. An environment whose unit ended keeps
+following the last frame of its condition until every environment is done with the unit.
+A unit fails on a fall (mean body error against the tracking reference above 0.5 m, or
+the pelvis below 0.3 m), a simulation fault, or a timeout predicate; ``on_failure`` then
+aborts that episode, skips to the next unit or retries the unit from its initialization.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from ..character import rotations as R
+from ..character.skeleton import NUM_DOFS
+from ..motion.library import MotionLibrary, MotionState
+from ..sim.backend import HumanoidState, make_backend
+from ..sim.model import SimModel
+from ..sim.observations import goal_frame, proprioception
+from .compile import ExecutionPlan
+from .models import Retry, TrackingUnit
+from .predicates import StepContext, TerminateEvaluator
+
+FALL_ERROR = 0.5  # m, mean body error against the reference
+FALL_HEIGHT = 0.3  # m, pelvis height
+
+
+@dataclass
+class UnitOutcome:
+    index: int
+    name: str
+    skill: str
+    episode: int
+    ended_by: str
+    success: bool
+    seconds: float
+    attempts: int = 1
+
+
+def _yaw_quat(yaw: Tensor) -> Tensor:
+    axis = torch.tensor([0.0, 0.0, 1.0]).expand(yaw.shape + (3,))
+    return R.quat_from_axis_and_angle(axis, yaw)
+
+
+def align_reference(ref: MotionState, yaw: Tensor, shift: Tensor) -> MotionState:
+    """Turns a batch of reference states by ``yaw`` (N,) about Z and moves it by ``shift`` (N, 2)."""
+    q = _yaw_quat(yaw)
+    qb = q[:, None].expand(ref.body_rot.shape)
+    pos = R.quat_rotate(qb[..., :4], ref.body_pos)
+    pos[..., :2] += shift[:, None]
+    rot = R.quat_mul(qb, ref.body_rot)
+    vel = R.quat_rotate(qb, ref.body_vel)
+    ang = R.quat_rotate(qb, ref.body_angvel)
+    local = ref.local_rot.clone()
+    local[:, 0] = rot[:, 0]
+    return MotionState(pos[:, 0], rot[:, 0], pos, rot, vel, ang, local, ref.hinge_pos, ref.hinge_vel, ref.contacts, ref.contacts_smooth)
+
+
+class ProgramExecutor:
+    def __init__(self, plan: ExecutionPlan, *, episodes: int = 1, seed: int = 0, backend: str = "mujoco",
+                 recorder=None, max_unit_seconds: float = 60.0, progress=None):
+        self.plan = plan
+        self.program = plan.program
+        self.episodes = episodes
+        self.seed = seed
+        self.recorder = recorder
+        self.progress = progress
+        self.max_unit_seconds = max_unit_seconds
+        self.model = SimModel(scene=self.program.scene if self.program.scene.objects else None)
+        self.sim = make_backend(backend, self.model, episodes, seed)
+        self.dt = self.model.config.control_dt
+        self.library = MotionLibrary(plan.library_dir, clip_ids=plan.clip_ids) if plan.clip_ids else None
+        self.object_names = list(self.model.objects)
+        self.time = 0.0
+        self.prev_action = torch.zeros(episodes, NUM_DOFS)
+        self.swap_seconds: list[float] = []
+
+    # -- initialization -----------------------------------------------------------------
+    def _spawn_state(self, spawn) -> HumanoidState:
+        n = self.episodes
+        pose = "stand" if spawn is None else spawn.pose
+        if isinstance(pose, str):
+            rot = torch.zeros(n, 4)
+            rot[:, 0] = 1
+            state = HumanoidState(torch.tensor([[0.0, 0.0, self.model.standing_height]]).repeat(n, 1), rot, torch.zeros(n, 3),
+                                  torch.zeros(n, 3), torch.zeros(n, NUM_DOFS), torch.zeros(n, NUM_DOFS))
+        else:
+            ref = self.library.state([pose.clip] * n, [pose.time] * n)
+            state = HumanoidState(ref.root_pos.clone(), ref.root_rot.clone(), ref.body_vel[:, 0].clone(),
+                                  ref.body_angvel[:, 0].clone(), ref.hinge_pos.clone(), ref.hinge_vel.clone())
+        if spawn is not None and (spawn.position is not None or spawn.heading is not None):
+            current = R.heading_angle(state.root_rot)
+            yaw = torch.full((n,), float(spawn.heading)) - current if spawn.heading is not None else torch.zeros(n)
+            q = _yaw_quat(yaw)
+            state.root_rot = R.quat_mul(q, state.root_rot)
+            state.root_vel = R.quat_rotate(q, state.root_vel)
+            state.root_angvel = R.quat_rotate(q, state.root_angvel)
+            if spawn.position is not None:
+                state.root_pos[:, :2] = torch.tensor(spawn.position, dtype=torch.float32)
+        g = torch.Generator().manual_seed(self.seed)
+        noise = 0.02 * torch.randn(n, NUM_DOFS, generator=g)
+        noise[0] = 0.0  # episode 0 starts exactly as written
+        state.hinge_pos = state.hinge_pos + noise
+        if self.object_names:
+            initial_pos, initial_rot = self.program.scene.initial_object_pose(n)
+            state.object_pos, state.object_rot = initial_pos, initial_rot
+        return state
+
+    def _initialize(self, unit, env_ids: Tensor) -> None:
+        init = unit.initialization
+        if not init.starts_from_previous or self.time == 0.0:
+            state = self._spawn_state(init.spawn).select(env_ids)
+            if self.time > 0.0 and self.object_names:  # a respawn later in the program leaves the objects where they are
+                current = self.sim.readout()
+                state.object_pos, state.object_rot = current.object_pos[env_ids], current.object_rot[env_ids]
+            self.sim.reset(env_ids, state)
+            self.prev_action[env_ids] = state.hinge_pos
+        if init.resolved_memory == "random":
+            self.prev_action[env_ids] += 0.1 * torch.randn(len(env_ids), NUM_DOFS)
+
+    # -- running ------------------------------------------------------------------------
+    def run(self) -> list[UnitOutcome]:
+        outcomes: list[UnitOutcome] = []
+        alive = torch.ones(self.episodes, dtype=torch.bool)
+        for index, unit in enumerate(self.program.units):
+            name = unit.name or f"{index}:{unit.skill}"
+            attempts_left = unit.on_failure.retry if isinstance(unit.on_failure, Retry) else 0
+            todo = alive.nonzero().flatten()
+            results: dict[int, UnitOutcome] = {}
+            attempt = 1
+            while len(todo):
+                ended_by, success, seconds = self._run_unit(index, unit, todo)
+                for k, env in enumerate(todo.tolist()):
+                    results[env] = UnitOutcome(index, name, unit.skill, env, ended_by[k], bool(success[k]), float(seconds[k]), attempt)
+                failed = todo[~success]
+                if attempts_left > 0 and len(failed):
+                    attempts_left -= 1
+                    attempt += 1
+                    todo = failed
+                    continue
+                break
+            for env in range(self.episodes):
+                if env in results:
+                    outcomes.append(results[env])
+                    if not results[env].success and unit.on_failure == "abort":
+                        alive[env] = False
+                else:
+                    outcomes.append(UnitOutcome(index, name, unit.skill, env, "not run (aborted earlier)", False, 0.0, 0))
+        return outcomes
+
+    def _run_unit(self, index: int, unit, env_ids: Tensor) -> tuple[list[str], Tensor, Tensor]:
+        if not isinstance(unit, TrackingUnit):
+            raise NotImplementedError(f"the executor runs tracking units so far; {unit.skill} arrives with its skill")
+        start = time.perf_counter()
+        encoder = self.plan.encoders[unit.skill]
+        self.swap_seconds.append(time.perf_counter() - start)
+        self._initialize(unit, env_ids)
+        n = len(env_ids)
+        clip = self.library.index_of(unit.condition.clip)
+        duration = float(self.library.durations[clip])
+        start_t = unit.condition.start
+        end_t = min(unit.condition.end or duration, duration)
+        speed = unit.condition.speed
+        readout = self.sim.readout()
+        first = self.library.state([clip] * n, [start_t] * n)
+        if unit.condition.align == "character":
+            yaw = R.heading_angle(readout.body_rot[env_ids, 0]) - R.heading_angle(first.root_rot)
+            turned = R.quat_rotate(_yaw_quat(yaw), first.root_pos)
+            shift = readout.body_pos[env_ids, 0, :2] - turned[:, :2]
+        else:
+            yaw, shift = torch.zeros(n), torch.zeros(n, 2)
+        evaluator = TerminateEvaluator(unit.terminate, self.program.scene, n)
+        start_objects = {k: readout.object_pos[env_ids, j].clone() for j, k in enumerate(self.object_names)}
+        ended = torch.zeros(n, dtype=torch.bool)
+        success = torch.zeros(n, dtype=torch.bool)
+        ended_by = [""] * n
+        seconds = torch.zeros(n)
+        elapsed = 0.0
+        if self.recorder is not None:
+            self.recorder.unit_event(index, unit.name or unit.skill, unit.skill, "start", time_s=self.time)
+        steps = int(math.ceil(self.max_unit_seconds / self.dt))
+        for _ in range(steps):
+            clip_t = start_t + elapsed * speed
+            refs = [align_reference(self.library.state([clip] * n, [min(clip_t + k * self.dt * speed, end_t)] * n), yaw, shift) for k in (1, 2)]
+            proprio = proprioception(readout.body_pos[env_ids], readout.body_rot[env_ids], readout.body_vel[env_ids], readout.body_angvel[env_ids])
+            sub = _Rows(readout, env_ids)
+            goal = torch.cat([goal_frame(sub.body_pos, sub.body_rot, sub.body_vel, sub.body_angvel, r.body_pos, r.body_rot, r.body_vel, r.body_angvel) for r in refs], -1)
+            with torch.no_grad():
+                latents = encoder(proprio, goal, self.prev_action[env_ids])
+                action = self.plan.decoder(proprio, latents)
+            targets = self.prev_action.clone()
+            targets[env_ids] = action
+            readout = self.sim.step(targets)
+            self.prev_action[env_ids] = action
+            elapsed += self.dt
+            self.time += self.dt
+            now = refs[0]
+            error = (readout.body_pos[env_ids] - now.body_pos).norm(dim=-1).mean(-1)
+            fell = (error > FALL_ERROR) | (readout.body_pos[env_ids, 0, 2] < FALL_HEIGHT) | readout.faulted[env_ids]
+            ctx = StepContext(
+                readout.body_pos[env_ids], {k: readout.object_pos[env_ids, j] for j, k in enumerate(self.object_names)},
+                {k: readout.object_rot[env_ids, j] for j, k in enumerate(self.object_names)}, torch.full((n,), elapsed),
+                torch.full((n,), clip_t + self.dt * speed >= end_t - 1e-6), start_objects,
+            )
+            done, failed_pred, reasons = evaluator.update(ctx)
+            if self.recorder is not None:
+                self.recorder.readout(self.time, readout)
+                self.recorder.latents(self.time, {p: float(z[0].norm()) for p, z in latents.items()})
+            for k in range(n):
+                if ended[k]:
+                    continue
+                if fell[k]:
+                    ended[k], success[k], ended_by[k] = True, False, "fault" if readout.faulted[env_ids[k]] else "fall"
+                elif done[k]:
+                    ended[k], success[k], ended_by[k] = True, not bool(failed_pred[k]), reasons[k]
+                if ended[k]:
+                    seconds[k] = elapsed
+            if self.progress is not None:
+                self.progress(index, min(elapsed / max((end_t - start_t) / speed, self.dt), 1.0))
+            if ended.all():
+                break
+        for k in range(n):
+            if not ended[k]:
+                ended_by[k], success[k], seconds[k] = "stopped (max unit time)", True, elapsed
+        if self.recorder is not None:
+            for k in range(n):
+                self.recorder.unit_event(index, unit.name or unit.skill, unit.skill, "end", reason=ended_by[k],
+                                         success=bool(success[k]), time_s=self.time, env=int(env_ids[k]))
+        return ended_by, success, seconds
+
+
+class _Rows:
+    """Lazy row selection of a SimReadout."""
+
+    def __init__(self, readout, rows: Tensor):
+        self.body_pos = readout.body_pos[rows]
+        self.body_rot = readout.body_rot[rows]
+        self.body_vel = readout.body_vel[rows]
+        self.body_angvel = readout.body_angvel[rows]
