@@ -10,7 +10,9 @@
     python benchmarks/train_throughput.py [--sizes 16 64] [--iterations 3] [--threads T] [--library DIR]
 
 Prints a table and writes benchmarks/results/train_throughput.json (with machine info and
-the load average, since a shared machine skews the numbers).
+the load average, since a shared machine skews the numbers). Torch runs on one thread by
+default: with other processes on the cores, 2 threads made the PPO update 5-10x slower
+(threads waiting on each other); ``--threads 0`` keeps torch's own choice.
 """
 
 from __future__ import annotations
@@ -86,13 +88,14 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[16, 64])
     parser.add_argument("--iterations", type=int, default=3, help="training iterations per size (the first is not timed)")
     parser.add_argument("--env-seconds", type=float, default=3.0, help="timing window of the env-only measurement")
-    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice; 1 can be much faster on a busy machine)")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch threads; 0 = torch's default (on a shared 2-core machine 1 is several times faster)")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "train_throughput.json")
     args = parser.parse_args()
     if args.iterations < 2:
         parser.error("--iterations must be at least 2 (the first one is not timed)")
 
-    if args.threads is not None:
+    if args.threads > 0:
         torch.set_num_threads(args.threads)
     start = time.perf_counter()
     cfg = load_train_config(args.config)

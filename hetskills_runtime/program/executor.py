@@ -66,7 +66,7 @@ def align_reference(ref: MotionState, yaw: Tensor, shift: Tensor) -> MotionState
 
 class ProgramExecutor:
     def __init__(self, plan: ExecutionPlan, *, episodes: int = 1, seed: int = 0, backend: str = "mujoco",
-                 recorder=None, max_unit_seconds: float = 60.0, progress=None):
+                 recorder=None, max_unit_seconds: float = 60.0, progress=None, end_on_fall: bool = True):
         self.plan = plan
         self.program = plan.program
         self.episodes = episodes
@@ -74,6 +74,7 @@ class ProgramExecutor:
         self.recorder = recorder
         self.progress = progress
         self.max_unit_seconds = max_unit_seconds
+        self.end_on_fall = end_on_fall
         self.model = SimModel(scene=self.program.scene if self.program.scene.objects else None)
         self.sim = make_backend(backend, self.model, episodes, seed)
         self.dt = self.model.config.control_dt
@@ -217,7 +218,7 @@ class ProgramExecutor:
             for k in range(n):
                 if ended[k]:
                     continue
-                if fell[k]:
+                if fell[k] and self.end_on_fall:
                     ended[k], success[k], ended_by[k] = True, False, "fault" if readout.faulted[env_ids[k]] else "fall"
                 elif done[k]:
                     ended[k], success[k], ended_by[k] = True, not bool(failed_pred[k]), reasons[k]
