@@ -85,6 +85,9 @@ class TrackingTrainConfig:
     seed: int = 0
     backend: str = "mujoco"
     device: str = "cpu"
+    # Intra-op threads of torch; the simulator has its own thread pool, and on a small CPU two
+    # torch threads competing with it made PPO updates ~10x slower than one (measured, 2 cores).
+    torch_threads: int = 1  # 0 = torch's default
     critic_hidden: list[int] = field(default_factory=lambda: [512, 256])
     decoder: DecoderConfig = field(default_factory=DecoderConfig)
     encoder: TrackingEncoderConfig = field(default_factory=TrackingEncoderConfig)
@@ -116,6 +119,8 @@ class TrackingTrainer:
     def __init__(self, cfg: TrackingTrainConfig, library: MotionLibrary | None = None):
         self.cfg = cfg
         self.rank, self.world = _rank_world()
+        if cfg.torch_threads > 0:
+            torch.set_num_threads(cfg.torch_threads)
         torch.manual_seed(cfg.seed)  # identical initial weights on every rank
         if cfg.encoder.num_parts != cfg.decoder.num_parts:
             raise ValueError(f"encoder.num_parts ({cfg.encoder.num_parts}) != decoder.num_parts ({cfg.decoder.num_parts})")
@@ -182,7 +187,18 @@ class TrackingTrainer:
             self.task.sampler.load_state_dict(state["sampler"])
         self.generator.set_state(state["generator"])
         self.iteration, self.samples, self.wall_time = state["iteration"], state["samples"], state["wall_time"]
+        self._trim_metrics()
         return True
+
+    def _trim_metrics(self) -> None:
+        """Drops log lines of iterations after the checkpoint (they are about to be redone)."""
+        path = self.out / "metrics.jsonl"
+        if self.rank != 0 or not path.is_file():
+            return
+        kept = [line for line in path.read_text().splitlines() if line.strip() and json.loads(line).get("iteration", 0) <= self.iteration]
+        tmp = path.with_suffix(".jsonl.tmp")
+        tmp.write_text("".join(line + "\n" for line in kept))
+        os.replace(tmp, path)
 
     # -- the loop ----------------------------------------------------------------------
     @torch.no_grad()

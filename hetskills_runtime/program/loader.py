@@ -231,7 +231,7 @@ def _got(v: Any) -> str:
     if isinstance(v, int):
         return str(v) if abs(v) < 10**30 else "a huge integer"
     if isinstance(v, list):
-        return f"a list of {len(v)}"
+        return f"a list of {len(v)} item{'' if len(v) == 1 else 's'}"
     if isinstance(v, dict):
         return "a mapping"
     return f"a {type(v).__name__}"
@@ -279,6 +279,9 @@ class _SchemaErrors:
         if "enum" in s:
             vals = [repr(v) for v in s["enum"]]
             return vals[0] if len(vals) == 1 else "one of " + ", ".join(vals)
+        disc = s.get("discriminator")
+        if isinstance(disc, dict) and disc.get("mapping"):
+            return f"a mapping with {disc['propertyName']}: " + ", ".join(disc["mapping"])
         for key in ("oneOf", "anyOf"):
             if key in s:
                 parts = [self.describe(x) for x in s[key] if self.resolve(x).get("type") != "null"]
@@ -381,9 +384,11 @@ class _SchemaErrors:
 
 
 def _plural(desc: str) -> str:
-    for a, b in (("a number", "numbers"), ("a string", "strings"), ("an integer", "integers")):
-        if desc == a:
-            return b
+    """``a number`` -> ``numbers``, ``a mapping with keys x`` -> ``mappings with keys x``, ..."""
+    for a, b in (("a number", "numbers"), ("a string", "strings"), ("an integer", "integers"),
+                 ("a mapping", "mappings"), ("a list", "lists")):
+        if desc == a or desc.startswith(a + " "):
+            return b + desc[len(a):]
     return desc
 
 
