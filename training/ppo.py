@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import torch
+import torch.distributed as dist
 from torch import Tensor, nn
 
 
@@ -108,7 +109,7 @@ def ppo_update(policy: nn.Module, critic: nn.Module, policy_opt, critic_opt, sto
             with torch.no_grad():
                 kl = (mb["log_probs"] - log_prob).mean()
             if cfg.desired_kl is not None:
-                _adapt_learning_rate(policy_opt, float(kl), cfg.desired_kl)
+                _adapt_learning_rate(policy_opt, _mean_over_ranks(kl), cfg.desired_kl)
             policy_opt.zero_grad()
             loss.backward()
             nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
@@ -127,6 +128,15 @@ def ppo_update(policy: nn.Module, critic: nn.Module, policy_opt, critic_opt, sto
     out = {k: v / batches for k, v in sums.items()}
     out["policy_lr"] = policy_opt.param_groups[0]["lr"]
     return out
+
+
+def _mean_over_ranks(value: Tensor) -> float:
+    """The same number on every rank (the learning rate must not drift apart between replicas)."""
+    if dist.is_available() and dist.is_initialized():
+        value = value.detach().clone()
+        dist.all_reduce(value)
+        value /= dist.get_world_size()
+    return float(value)
 
 
 def _adapt_learning_rate(optimizer, kl: float, desired: float, low: float = 1e-6, high: float = 1e-3) -> None:

@@ -70,11 +70,23 @@ class ProgramError(ValueError):
         super().__init__("\n".join(str(p) for p in problems))
 
 
+_PLAIN_KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+
+
 def format_path(path: Iterable[Union[str, int]]) -> str:
     """``('units', 2, 'condition', 'object')`` -> ``units[2].condition.object``; ``program`` for the root."""
+    path = list(path)
     out = ""
-    for k in path:
-        out += f"[{k}]" if isinstance(k, int) else (f".{k}" if out else str(k))
+    for k in path[:24]:
+        if isinstance(k, int):
+            out += f"[{k}]"
+        elif _PLAIN_KEY.match(k):
+            out += f".{k}" if out else k
+        else:  # odd keys (spaces, dots, control characters) quoted, escaped, never blank
+            esc = k.encode("unicode_escape").decode("ascii").replace("'", "\\'").replace(" ", "\\x20")
+            out += f"['{esc}']"
+    if len(path) > 24:
+        out += "..."
     return out or "program"
 
 
@@ -86,7 +98,7 @@ class _Located(Exception):
 # -- YAML with positions ---------------------------------------------------------------------
 
 
-class _Loader(yaml.SafeLoader):
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # libyaml when available
     """SafeLoader with YAML 1.2 booleans: only true/false, so keys like ``on`` (``placed.on``)
     and values like ``yes``/``no``/``off`` stay strings."""
 
@@ -213,10 +225,50 @@ def schema_text() -> str:
 
 @lru_cache(maxsize=1)
 def _validator():
+    """A Draft 2020-12 validator for the program schema whose oneOf/anyOf descend only into
+    the branch the instance selects (by the schema's ``discriminator``, else by JSON type) when
+    exactly one can match; equivalent to plain oneOf/anyOf there, and fast."""
     import jsonschema
+    from jsonschema.exceptions import ValidationError as SchemaError
 
     schema = json.loads(SCHEMA_PATH.read_text()) if SCHEMA_PATH.is_file() else program_json_schema()
-    return jsonschema.Draft202012Validator(schema), schema
+    helper = _SchemaErrors(schema)
+    base = jsonschema.Draft202012Validator
+
+    def select(instance: Any, branches: list, here: dict) -> Union[int, SchemaError, None]:
+        disc = here.get("discriminator")
+        if isinstance(disc, dict) and disc.get("mapping") and isinstance(instance, dict):
+            prop, mapping = disc["propertyName"], disc["mapping"]
+            names = ", ".join(mapping)
+            if prop not in instance:
+                return SchemaError(f"missing; expected one of: {names}", validator="discriminator", path=[prop])
+            tag = instance[prop]
+            if not isinstance(tag, str) or tag not in mapping:
+                close = difflib.get_close_matches(str(tag), list(mapping), n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                return SchemaError(f"unknown {prop} {_got(tag)}{hint}; expected one of: {names}", validator="discriminator", path=[prop])
+            found = [i for i, b in enumerate(branches) if b.get("$ref") == mapping[tag]]
+            return found[0] if len(found) == 1 else None
+        kind = _json_type(instance)
+        fits = [i for i, b in enumerate(branches) if (t := helper.types(b)) is None or kind in t]
+        return fits[0] if len(fits) == 1 else None
+
+    def dispatch(fallback):
+        def keyword(validator, branches, instance, here):
+            chosen = select(instance, branches, here)
+            if isinstance(chosen, SchemaError):
+                yield chosen
+            elif chosen is None:
+                yield from fallback(validator, branches, instance, here)
+            else:
+                yield from validator.descend(instance, branches[chosen], schema_path=chosen)
+
+        return keyword
+
+    cls = jsonschema.validators.extend(
+        base, {"oneOf": dispatch(base.VALIDATORS["oneOf"]), "anyOf": dispatch(base.VALIDATORS["anyOf"])}
+    )
+    return cls(schema), schema
 
 
 def _got(v: Any) -> str:
@@ -253,7 +305,8 @@ class _SchemaErrors:
             schema, seen = node, seen + 1
         return schema if isinstance(schema, dict) else {}
 
-    def types(self, schema: Any) -> set[str]:
+    def types(self, schema: Any) -> Optional[set[str]]:
+        """JSON types the schema can accept (``number`` covers integers); None if not known."""
         s = self.resolve(schema)
         if "const" in s:
             return {_json_type(s["const"])}
@@ -267,10 +320,13 @@ class _SchemaErrors:
         out: set[str] = set()
         for key in ("oneOf", "anyOf"):
             for sub in s.get(key, []):
-                out |= self.types(sub)
+                t = self.types(sub)
+                if t is None:
+                    return None
+                out |= t
         if not out and "properties" in s:
             out.add("object")
-        return out
+        return out or None
 
     def describe(self, schema: Any) -> str:
         s = self.resolve(schema)
@@ -307,6 +363,8 @@ class _SchemaErrors:
     def explain(self, err) -> list[tuple[Path_, bool, str]]:
         path: Path_ = tuple(err.absolute_path)
         inst, v, vv, schema = err.instance, err.validator, err.validator_value, err.schema
+        if v == "discriminator":
+            return [(path, False, err.message)]
         if v in ("oneOf", "anyOf"):
             return self._union(err, path)
         if v == "type":
@@ -368,7 +426,7 @@ class _SchemaErrors:
                     chosen = i
         else:
             kind = _json_type(inst)
-            fits = [i for i, b in enumerate(branches) if kind in self.types(b)]
+            fits = [i for i, b in enumerate(branches) if (t := self.types(b)) is None or kind in t]
             if len(fits) == 1:
                 chosen = fits[0]
         if chosen is None:

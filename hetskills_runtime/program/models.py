@@ -403,7 +403,7 @@ class Reached(_Predicate):
     """A body is within ``radius`` (horizontally) of a target for ``frames`` consecutive control frames."""
 
     kind: Literal["reached"] = "reached"
-    target: Location
+    target: Location = Field(description="An object (its position), a point, or a point relative to an object.")
     radius: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)] = Field(0.3, description="Horizontal distance (m).")
     frames: Frames = Field(1, description="Consecutive control frames (30 Hz).")
     body: BodyName = Field("Pelvis", description="The body measured (an SMPL body name).")
@@ -592,56 +592,56 @@ _SCHEDULE_END = Field(default_factory=ScheduleComplete, description="When the un
 
 class TrackingUnit(TaskUnit):
     skill: Literal["tracking"] = "tracking"
-    condition: TrackingCondition
+    condition: TrackingCondition = Field(description="The reference clip (a time range of it, at a playback speed).")
     terminate: Terminate = _SCHEDULE_END
 
 
 class TextToMotionUnit(TaskUnit):
     skill: Literal["text_to_motion"] = "text_to_motion"
-    condition: TextToMotionCondition
+    condition: TextToMotionCondition = Field(description="One prompt, or arm and body prompts.")
 
 
 class VRTrackingUnit(TaskUnit):
     skill: Literal["vr_tracking"] = "vr_tracking"
-    condition: VRTrackingCondition
+    condition: VRTrackingCondition = Field(description="The head and hands trajectory source.")
     terminate: Terminate = _SCHEDULE_END
 
 
 class InbetweeningUnit(TaskUnit):
     skill: Literal["inbetweening"] = "inbetweening"
-    condition: InbetweeningCondition
+    condition: InbetweeningCondition = Field(description="Keyframes with time offsets.")
     terminate: Terminate = _SCHEDULE_END
 
 
 class SceneInteractionUnit(TaskUnit):
     skill: Literal["scene_interaction"] = "scene_interaction"
-    condition: SceneInteractionCondition
+    condition: SceneInteractionCondition = Field(description="The object and the scheduled target poses with durations.")
     terminate: Terminate = _SCHEDULE_END
 
 
 class PathFollowUnit(TaskUnit):
     skill: Literal["path_follow"] = "path_follow"
-    condition: PathFollowCondition
+    condition: PathFollowCondition = Field(description="Waypoints, a path marker, or a target to generate a path toward; speed and acceleration limits.")
 
 
 class StrikeUnit(TaskUnit):
     skill: Literal["strike"] = "strike"
-    condition: StrikeCondition
+    condition: StrikeCondition = Field(description="The target and kick or push.")
 
 
 class PickUpUnit(TaskUnit):
     skill: Literal["pick_up"] = "pick_up"
-    condition: PickUpCondition
+    condition: PickUpCondition = Field(description="The box to pick up.")
 
 
 class CarryToUnit(TaskUnit):
     skill: Literal["carry_to"] = "carry_to"
-    condition: CarryToCondition
+    condition: CarryToCondition = Field(description="The target (object or position) and the path limits.")
 
 
 class PutDownUnit(TaskUnit):
     skill: Literal["put_down"] = "put_down"
-    condition: PutDownCondition
+    condition: PutDownCondition = Field(description="The target platform (and placement on it).")
 
 
 UNIT_CLASSES: dict[str, type[TaskUnit]] = {
@@ -725,6 +725,12 @@ class Program(_Model):
         if errors:
             raise located_error("Program", errors)
         return self
+
+    def __eq__(self, other: object) -> bool:
+        """Equal content (the file a program was loaded from does not count)."""
+        if not isinstance(other, Program):
+            return NotImplemented
+        return type(self) is type(other) and self.__dict__ == other.__dict__
 
     @property
     def source_path(self) -> Optional[Path]:
