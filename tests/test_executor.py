@@ -1,0 +1,114 @@
+"""Compiling and executing programs (tracking units) with freshly initialised skills."""
+
+import textwrap
+
+import numpy as np
+import pytest
+
+from hetskills_runtime.decoder import DecoderConfig, SharedDecoder
+from hetskills_runtime.motion.clip import MotionClip
+from hetskills_runtime.motion.library import ClipEntry, Manifest
+from hetskills_runtime.program.compile import CompileError, compile_program, runnable_problems
+from hetskills_runtime.program.executor import ProgramExecutor
+from hetskills_runtime.program.loader import load_program
+from hetskills_runtime.record.mcap_recorder import McapRecorder
+from hetskills_runtime.record.replay import read_recording
+from hetskills_runtime.sim.model import SimModel
+from skill_library.checkpoints import CheckpointError
+from skill_library.registry import export_tracking
+from skill_library.tracking import TrackingEncoder, TrackingEncoderConfig
+
+PROGRAM = """\
+name: two_clips
+units:
+  - name: stand
+    skill: tracking
+    initialization: {spawn: {pose: {clip: still, time: 0.0}, position: [1.0, 2.0], heading: 1.0}}
+    condition: {clip: still}
+    terminate: {kind: duration, seconds: 0.3}
+  - name: again
+    skill: tracking
+    initialization: {from_previous: true}
+    condition: {clip: still, start: 0.2}
+    terminate: {kind: schedule_complete}
+    on_failure: skip
+"""
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    root = tmp_path_factory.mktemp("exec")
+    (root / "lib" / "clips").mkdir(parents=True)
+    n = 16
+    rot = np.zeros((n, 24, 4), np.float32)
+    rot[..., 0] = 1
+    pos = np.zeros((n, 3), np.float32)
+    pos[:, 2] = SimModel().standing_height
+    MotionClip(30.0, pos, rot, "still").save(root / "lib" / "clips" / "still.npz")
+    Manifest(clips=[ClipEntry(id="still", file="clips/still.npz", source="t", dataset="t", duration=0.5, num_frames=n, fps=30.0)]).write(root / "lib")
+    skills = root / "skills"
+    export_tracking(skills, TrackingEncoder(TrackingEncoderConfig(hidden=[32])), SharedDecoder(DecoderConfig(state_hidden=[32], controller_hidden=[32])), {"data": {}, "training": {}})
+    (root / "p.yaml").write_text(PROGRAM)
+    return root, skills
+
+
+def test_runs_units_in_order_and_records_them(setup, tmp_path):
+    root, skills = setup
+    plan = compile_program(load_program(root / "p.yaml"), skills_root=skills, library_dir=root / "lib")
+    with McapRecorder(tmp_path / "run.mcap", num_envs=2) as rec:
+        ex = ProgramExecutor(plan, episodes=2, recorder=rec, max_unit_seconds=2.0, end_on_fall=False)
+        out = ex.run()
+    assert [(o.index, o.episode) for o in out] == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    assert out[0].ended_by == "duration" and out[0].success and out[0].seconds == pytest.approx(0.3, abs=0.04)
+    assert out[2].ended_by == "schedule_complete" and out[2].seconds == pytest.approx(0.3, abs=0.04)  # 0.5 s clip from 0.2 s
+    rec = read_recording(tmp_path / "run.mcap")
+    events = [(e["index"], e["event"]) for e in rec.unit_events]
+    assert events.count((0, "start")) == 1 and events.count((1, "end")) == 2
+    assert rec.message_counts["/humanoid/qpos"] == 2 * round(0.6 / (1 / 30))
+
+
+def test_spawn_places_the_character(setup):
+    root, skills = setup
+    plan = compile_program(load_program(root / "p.yaml"), skills_root=skills, library_dir=root / "lib")
+    ex = ProgramExecutor(plan, episodes=1, max_unit_seconds=0.1)
+    ex._initialize(plan.program.units[0], __import__("torch").tensor([0]))
+    r = ex.sim.readout()
+    assert r.body_pos[0, 0, :2].tolist() == pytest.approx([1.0, 2.0], abs=1e-5)
+    from hetskills_runtime.character.rotations import heading_angle
+
+    assert float(heading_angle(r.body_rot[:, 0])[0]) == pytest.approx(1.0, abs=1e-4)
+
+
+def test_same_seed_same_result(setup):
+    root, skills = setup
+    plan = compile_program(load_program(root / "p.yaml"), skills_root=skills, library_dir=root / "lib")
+    runs = []
+    for _ in range(2):
+        ex = ProgramExecutor(plan, episodes=2, seed=5, max_unit_seconds=1.0)
+        ex.run()
+        runs.append(ex.sim.readout().body_pos.clone())
+    assert (runs[0] == runs[1]).all()
+
+
+def test_compile_reports_missing_skills_and_clips(setup, tmp_path):
+    root, skills = setup
+    (tmp_path / "q.yaml").write_text(PROGRAM.replace("condition: {clip: still, start: 0.2}", "condition: {clip: nope}"))
+    program = load_program(tmp_path / "q.yaml")
+    problems, _ = runnable_problems(program, skills_root=skills, library_dir=root / "lib")
+    assert problems == [f"units[1].condition.clip: 'nope' is not a clip of the library {root / 'lib'}"]
+    with pytest.raises(CompileError, match="no checkpoint yet"):
+        compile_program(program, skills_root=tmp_path / "empty", library_dir=root / "lib")
+
+
+def test_compile_refuses_a_skill_trained_against_another_decoder(setup, tmp_path):
+    import shutil
+
+    root, skills = setup
+    other = tmp_path / "other"
+    export_tracking(other, TrackingEncoder(TrackingEncoderConfig(hidden=[32])), SharedDecoder(DecoderConfig(state_hidden=[32], controller_hidden=[32])), {"data": {}, "training": {}})
+    mixed = tmp_path / "mixed"
+    shutil.copytree(skills, mixed)
+    for ext in (".json", ".safetensors"):  # the tracking skill of another stage-1 run
+        shutil.copy(other / f"tracking{ext}", mixed / f"tracking{ext}")
+    with pytest.raises(CheckpointError, match="tracking"):
+        compile_program(load_program(root / "p.yaml"), skills_root=mixed, library_dir=root / "lib")
