@@ -207,18 +207,26 @@ def sim_hold(
 
 @app.command("demo")
 def demo(
-    clip_id: str = typer.Option("bn1_walk_normal_001", "--clip", help="clip to render"),
-    out: Path = typer.Option(Path("out/demo.mp4"), "--out"),
+    clip_id: str = typer.Option("bn1_walk_normal_001", "--clip", help="clip rendered beside its source skeleton"),
+    out: Path = typer.Option(Path("out/demo"), "--out", help="output folder"),
     library: Optional[Path] = LibraryOption,
     workers: int = typer.Option(2, "--workers", min=1),
 ) -> None:
-    """The main job on the embedded default: build the starter library, then render one clip."""
+    """The main job on the embedded default: build the starter library, render a retargeted clip
+    beside its source, and run programs/demo_tracking.yaml with the shipped skills (MCAP + MP4)."""
+    from skill_library.registry import available
+
     data_build(source=None, library=library, workers=workers, only=None, keep_going=True, amass=None, samp=None, humanml3d=None, joint_map=None)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    data_render(clip_id=clip_id, out=out, compare=True, library=library, width=640, height=480)
+    out.mkdir(parents=True, exist_ok=True)
+    data_render(clip_id=clip_id, out=out / "retargeted.mp4", compare=True, library=library, width=640, height=480)
+    program = Path(__file__).resolve().parents[1] / "programs" / "demo_tracking.yaml"
+    if program.is_file() and {"shared_decoder", "tracking"} <= set(available()):
+        exec_program(program_file=program, out=out / "program", episodes=1, seed=0, video=True, backend="mujoco",
+                     max_unit_seconds=30.0, skills=None, library=library)
+    else:
+        console.print("no shipped tracking skill: skipped the demo program", highlight=False)
 
 
-# -- evaluation and tracking runs (stage 1 skill) -----------------------------------------
 eval_app = typer.Typer(no_args_is_help=True, help="Evaluate trained skills.")
 app.add_typer(eval_app, name="eval")
 SkillsOption = typer.Option(None, "--skills", help="skill folder with shared_decoder + tracking (default: $HETSKILLS_SKILLS or the shipped skills)")
