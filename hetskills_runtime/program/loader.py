@@ -407,38 +407,9 @@ class _SchemaErrors:
         return [(path, False, err.message)]
 
     def _union(self, err, path: Path_) -> list[tuple[Path_, bool, str]]:
-        schema, inst, branches = err.schema, err.instance, err.validator_value
-        chosen: Optional[int] = None
-        disc = schema.get("discriminator")
-        if isinstance(disc, dict) and isinstance(inst, dict):
-            prop = disc["propertyName"]
-            mapping = disc.get("mapping", {})
-            names = ", ".join(mapping)
-            if prop not in inst:
-                return [(path + (prop,), False, f"missing; expected one of: {names}")]
-            tag = inst[prop]
-            if not isinstance(tag, str) or tag not in mapping:
-                close = difflib.get_close_matches(str(tag), list(mapping), n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
-                return [(path + (prop,), False, f"unknown {prop} {_got(tag)}{hint}; expected one of: {names}")]
-            for i, b in enumerate(branches):
-                if b.get("$ref") == mapping[tag]:
-                    chosen = i
-        else:
-            kind = _json_type(inst)
-            fits = [i for i, b in enumerate(branches) if (t := self.types(b)) is None or kind in t]
-            if len(fits) == 1:
-                chosen = fits[0]
-        if chosen is None:
-            return [(path, False, f"expected {self.describe(schema)}, got {_got(inst)}")]
-        sub = [e for e in (err.context or []) if e.relative_schema_path and e.relative_schema_path[0] == chosen]
-        if not sub:  # e.g. oneOf matched several branches
-            return [(path, False, f"expected {self.describe(schema)}, got {_got(inst)}")]
-        # Report only the deepest errors of the branch (a nested union explains itself).
-        out: list[tuple[Path_, bool, str]] = []
-        for e in sub:
-            out.extend(self.explain(e))
-        return out
+        # The validator descends into the one branch an instance selects (by discriminator
+        # or JSON type); a oneOf/anyOf error left here means no branch fits the instance.
+        return [(path, False, f"expected {self.describe(err.schema)}, got {_got(err.instance)}")]
 
 
 def _plural(desc: str) -> str:
