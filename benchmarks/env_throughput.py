@@ -107,9 +107,12 @@ def main() -> None:
     parser.add_argument("--library", type=Path, default=default_library_dir())
     parser.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 64, 256])
     parser.add_argument("--seconds", type=float, default=5.0, help="minimum timing window per measurement")
+    parser.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (0: torch's default); the simulator has its own pool")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "env_throughput.json")
     args = parser.parse_args()
 
+    if args.torch_threads > 0:
+        torch.set_num_threads(args.torch_threads)
     library = MotionLibrary(args.library)
     model = SimModel()
     rows = []
