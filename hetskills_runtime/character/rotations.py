@@ -28,17 +28,12 @@ def quat_conjugate(q: Tensor) -> Tensor:
 
 
 def quat_mul(a: Tensor, b: Tensor) -> Tensor:
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        dim=-1,
-    )
+    # Scalar-vector form (w = aw bw - av.bv, v = aw bv + bw av + av x bv): few, larger ops.
+    aw, av = a[..., :1], a[..., 1:]
+    bw, bv = b[..., :1], b[..., 1:]
+    w = aw * bw - (av * bv).sum(-1, keepdim=True)
+    v = aw * bv + bw * av + torch.linalg.cross(av, bv)
+    return torch.cat([w, v], dim=-1)
 
 
 def quat_rotate(q: Tensor, v: Tensor) -> Tensor:
