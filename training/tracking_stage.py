@@ -82,6 +82,9 @@ class TrackingTrainConfig:
     iterations: int = 1000
     checkpoint_minutes: float = 5.0
     out: str = "runs/tracking"
+    # Committed resume point used when <out>/checkpoint.pt does not exist yet (weights, critic,
+    # sampler and counters; no optimiser moments, so Adam restarts).
+    resume_from: str = ""
     seed: int = 0
     backend: str = "mujoco"
     device: str = "cpu"
@@ -171,18 +174,35 @@ class TrackingTrainer:
         torch.save(state, tmp)
         os.replace(tmp, self.checkpoint_path)
 
+    def save_resume_point(self, path: str | Path) -> None:
+        """A compact resume file to commit: everything but the optimiser moments."""
+        state = {
+            "config": asdict(self.cfg), "iteration": self.iteration, "samples": self.samples, "wall_time": self.wall_time,
+            "policy": self.policy.state_dict(), "critic": self.critic.state_dict(),
+            "sampler": self.task.sampler.state_dict(), "generator": self.generator.get_state(),
+        }
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        torch.save(state, tmp)
+        os.replace(tmp, path)
+
     def resume(self) -> bool:
-        """Loads ``checkpoint.pt`` if present (every rank reads the same file)."""
-        if not self.checkpoint_path.is_file():
-            return False
+        """Loads ``<out>/checkpoint.pt``, else ``resume_from``, if present (every rank reads the same file)."""
+        path = self.checkpoint_path
+        if not path.is_file():
+            path = Path(self.cfg.resume_from) if self.cfg.resume_from else None
+            if path is None or not path.is_file():
+                return False
         try:
-            state = torch.load(self.checkpoint_path, map_location="cpu", weights_only=False)
+            state = torch.load(path, map_location="cpu", weights_only=False)
         except Exception as exc:  # truncated or foreign file
-            raise RuntimeError(f"{self.checkpoint_path}: cannot resume from this checkpoint ({exc})") from exc
+            raise RuntimeError(f"{path}: cannot resume from this checkpoint ({exc})") from exc
         self.policy.load_state_dict(state["policy"])
         self.critic.load_state_dict(state["critic"])
-        self.policy_opt.load_state_dict(state["policy_opt"])
-        self.critic_opt.load_state_dict(state["critic_opt"])
+        if "policy_opt" in state:
+            self.policy_opt.load_state_dict(state["policy_opt"])
+            self.critic_opt.load_state_dict(state["critic_opt"])
         if len(state["sampler"]["failure_rate"]) == len(self.library):
             self.task.sampler.load_state_dict(state["sampler"])
         self.generator.set_state(state["generator"])

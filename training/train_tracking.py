@@ -34,6 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--iterations", type=int, default=None, help="stop after this many iterations in total")
     parser.add_argument("--export", default=None, help="folder to export the skill checkpoints to")
+    parser.add_argument("--resume-point", default=None, help="also write a compact resume file (no optimiser state) to PATH")
     parser.add_argument("--params-out", default=None, help="(tests) write this rank's parameters to PATH.<rank>.pt")
     args = parser.parse_args(argv)
     try:
@@ -60,6 +61,9 @@ def main(argv: list[str] | None = None) -> int:
         import torch
 
         torch.save({k: v.detach().clone() for k, v in trainer.policy.state_dict().items()}, f"{args.params_out}.{trainer.rank}.pt")
+    if args.resume_point and trainer.rank == 0:
+        trainer.save_resume_point(args.resume_point)
+        print(f"wrote resume point {args.resume_point}")
     if args.export and trainer.rank == 0:
         from skill_library.registry import export_tracking
 

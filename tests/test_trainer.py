@@ -1,0 +1,47 @@
+"""Stage-1 trainer: resumable from its checkpoint and from a committed resume point."""
+
+import numpy as np
+import pytest
+import torch
+
+from hetskills_runtime.motion.clip import MotionClip
+from hetskills_runtime.motion.library import MotionLibrary
+from hetskills_runtime.sim.model import SimModel
+from training.tracking_stage import TrackingTrainer, load_train_config
+
+TINY = {"num_envs": 2, "ppo.steps_per_env": 4, "ppo.minibatches": 2, "ppo.epochs": 1, "decoder.state_hidden": [16],
+        "decoder.controller_hidden": [16], "decoder.state_feature_dim": 16, "encoder.hidden": [16], "critic_hidden": [16]}
+
+
+@pytest.fixture(scope="module")
+def library():
+    n = 31
+    rot = np.zeros((n, 24, 4), np.float32)
+    rot[..., 0] = 1
+    pos = np.zeros((n, 3), np.float32)
+    pos[:, 2] = SimModel().standing_height
+    return MotionLibrary.from_clips([MotionClip(30.0, pos, rot, "still")])
+
+
+def test_resume_point_restores_weights_and_counters(library, tmp_path):
+    first = TrackingTrainer(load_train_config(None, {**TINY, "out": str(tmp_path / "a")}), library)
+    first.train(1)
+    first.save_resume_point(tmp_path / "point.pt")
+    again = TrackingTrainer(load_train_config(None, {**TINY, "out": str(tmp_path / "b"), "resume_from": str(tmp_path / "point.pt")}), library)
+    assert again.resume()
+    assert again.iteration == 1 and again.samples == first.samples
+    for (name, a), b in zip(first.policy.state_dict().items(), again.policy.state_dict().values()):
+        assert torch.equal(a, b), name
+    again.train(2)
+    assert again.iteration == 2 and (tmp_path / "b" / "checkpoint.pt").is_file()
+
+
+def test_unknown_config_key_and_damaged_checkpoint_are_clear(library, tmp_path):
+    with pytest.raises(ValueError, match=r"config\.ppo: unknown key\(s\) stepz"):
+        load_train_config(None, {"ppo.stepz": 3})
+    out = tmp_path / "c"
+    out.mkdir()
+    (out / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    trainer = TrackingTrainer(load_train_config(None, {**TINY, "out": str(out)}), library)
+    with pytest.raises(RuntimeError, match="checkpoint.pt: cannot resume from this checkpoint"):
+        trainer.resume()
