@@ -165,6 +165,8 @@ def test_finalized_after_exception_in_with_block(tmp_path, error):
 
 
 CHILD = textwrap.dedent("""
+    import signal
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal; background jobs inherit SIG_IGN
     import sys
     import numpy as np
     from hetskills_runtime.record.mcap_recorder import McapRecorder
@@ -258,7 +260,15 @@ def test_render_recording_and_cli(recording, tmp_path):
     assert bad.exit_code == 2 and "env 5" in " ".join(bad.output.split())
 
 
-def test_signal_during_a_write_is_delivered_after_it(tmp_path):
+@pytest.fixture
+def interactive_sigint():
+    """SIGINT raises KeyboardInterrupt, as in a terminal (a background job inherits SIG_IGN)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_signal_during_a_write_is_delivered_after_it(tmp_path, interactive_sigint):
     before = signal.getsignal(signal.SIGINT)
     rec = McapRecorder(tmp_path / "deferred.mcap")
     state = rec._state
