@@ -54,7 +54,7 @@ def align_reference(ref: MotionState, yaw: Tensor, shift: Tensor) -> MotionState
     """Turns a batch of reference states by ``yaw`` (N,) about Z and moves it by ``shift`` (N, 2)."""
     q = _yaw_quat(yaw)
     qb = q[:, None].expand(ref.body_rot.shape)
-    pos = R.quat_rotate(qb[..., :4], ref.body_pos)
+    pos = R.quat_rotate(qb, ref.body_pos)
     pos[..., :2] += shift[:, None]
     rot = R.quat_mul(qb, ref.body_rot)
     vel = R.quat_rotate(qb, ref.body_vel)
