@@ -105,6 +105,25 @@ class SimBackend(ABC):
         pass
 
 
+def object_states(model: SimModel, qpos: Tensor, qvel: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Positions, wxyz rotations, linear and world angular velocities (N, K, ...) of the free
+    objects from generalized coordinates (a free joint's angular velocity is in its body frame)."""
+    from ..character.rotations import quat_rotate
+
+    n = qpos.shape[0]
+    if not model.objects:
+        empty3 = torch.zeros(n, 0, 3, dtype=qpos.dtype)
+        return empty3, torch.zeros(n, 0, 4, dtype=qpos.dtype), empty3, empty3
+    pos, rot, vel, ang = [], [], [], []
+    for qa, va in model.objects.values():
+        q = qpos[:, qa + 3 : qa + 7]
+        pos.append(qpos[:, qa : qa + 3])
+        rot.append(q)
+        vel.append(qvel[:, va : va + 3])
+        ang.append(quat_rotate(q, qvel[:, va + 3 : va + 6]))
+    return torch.stack(pos, 1), torch.stack(rot, 1), torch.stack(vel, 1), torch.stack(ang, 1)
+
+
 def make_backend(name: str, model: SimModel, num_envs: int, seed: int = 0, **kwargs) -> SimBackend:
     if name == "mujoco":
         from .mujoco_backend import MujocoBackend

@@ -25,7 +25,7 @@ from torch import Tensor
 
 from ..character import rotations as R
 from ..character.skeleton import smpl_skeleton
-from .backend import HumanoidState, SimBackend, SimReadout
+from .backend import HumanoidState, SimBackend, SimReadout, object_states
 from .body_kinematics import body_state
 from .model import SimModel
 
@@ -174,7 +174,7 @@ class MujocoBackend(SimBackend):
         contact = sensor[..., mdl.contact_adr[:, None] + np.arange(4)]  # (N, S, 24, 4)
         force = sensor[..., mdl.force_adr]
         jvel = sensor[..., mdl.jointvel_adr]
-        obj_pos, obj_rot, obj_vel, obj_w = self._objects(qpos, qvel)
+        obj_pos, obj_rot, obj_vel, obj_w = object_states(self.model, qpos, qvel)
         f = torch.float32
         return SimReadout(
             body_pos=bodies.pos.to(f), body_rot=bodies.rot.to(f), body_vel=bodies.vel.to(f), body_angvel=bodies.angvel.to(f),
@@ -185,18 +185,4 @@ class MujocoBackend(SimBackend):
             time=torch.from_numpy(states[:, 0].copy()).to(f),
             faulted=torch.from_numpy(self._faulted.copy() if rows is None else self._faulted[rows]),
         )
-
-    def _objects(self, qpos: Tensor, qvel: Tensor):
-        n = qpos.shape[0]
-        if not self.model.objects:
-            empty3 = torch.zeros(n, 0, 3, dtype=qpos.dtype)
-            return empty3, torch.zeros(n, 0, 4, dtype=qpos.dtype), empty3, empty3
-        pos, rot, vel, ang = [], [], [], []
-        for qa, va in self.model.objects.values():
-            q = qpos[:, qa + 3 : qa + 7]
-            pos.append(qpos[:, qa : qa + 3])
-            rot.append(q)
-            vel.append(qvel[:, va : va + 3])
-            ang.append(R.quat_rotate(q, qvel[:, va + 3 : va + 6]))
-        return torch.stack(pos, 1), torch.stack(rot, 1), torch.stack(vel, 1), torch.stack(ang, 1)
 

@@ -63,7 +63,7 @@ from torch import Tensor
 
 from ..character import rotations as R
 from ..character.skeleton import smpl_skeleton
-from .backend import HumanoidState, SimBackend, SimReadout
+from .backend import HumanoidState, SimBackend, SimReadout, object_states
 from .body_kinematics import body_state
 from .model import SimModel
 
@@ -333,7 +333,7 @@ class WarpBackend(SimBackend):
             self._parents, self._offsets, qpos[:, rp : rp + 3], qpos[:, rp + 3 : rp + 7], qvel[:, rv : rv + 3],
             qvel[:, rv + 3 : rv + 6], qpos[:, mdl.hinge_qpos], qvel[:, mdl.hinge_qvel],
         )
-        obj_pos, obj_rot, obj_vel, obj_w = self._objects(qpos, qvel)
+        obj_pos, obj_rot, obj_vel, obj_w = object_states(self.model, qpos, qvel)
         f = torch.float32
         return SimReadout(
             body_pos=bodies.pos.to(f), body_rot=bodies.rot.to(f), body_vel=bodies.vel.to(f), body_angvel=bodies.angvel.to(f),
@@ -343,20 +343,6 @@ class WarpBackend(SimBackend):
             object_pos=obj_pos.to(f), object_rot=obj_rot.to(f), object_vel=obj_vel.to(f), object_angvel=obj_w.to(f),
             time=time.to(f), faulted=faulted,
         )
-
-    def _objects(self, qpos: Tensor, qvel: Tensor):
-        n = qpos.shape[0]
-        if not self.model.objects:
-            empty3 = torch.zeros(n, 0, 3, dtype=qpos.dtype)
-            return empty3, torch.zeros(n, 0, 4, dtype=qpos.dtype), empty3, empty3
-        pos, rot, vel, ang = [], [], [], []
-        for qa, va in self.model.objects.values():
-            q = qpos[:, qa + 3 : qa + 7]
-            pos.append(qpos[:, qa : qa + 3])
-            rot.append(q)
-            vel.append(qvel[:, va : va + 3])
-            ang.append(R.quat_rotate(q, qvel[:, va + 3 : va + 6]))
-        return torch.stack(pos, 1), torch.stack(rot, 1), torch.stack(vel, 1), torch.stack(ang, 1)
 
     def close(self) -> None:
         self._graph = None
