@@ -95,6 +95,18 @@ class SimBackend(ABC):
     def readout(self) -> SimReadout:
         """The current state of all environments without stepping."""
 
+    def set_mocap(self, body: str, pos: Tensor, rot: Tensor) -> None:
+        """Pose (N, 3)/(N, 4) of mocap body ``body`` for the next steps."""
+        raise NotImplementedError(f"{self.name} backend does not drive mocap bodies")
+
+    def set_root_anchor(self, pos: Tensor, rot: Tensor) -> None:
+        """Test mode (``SimConfig(hold_root=True)``): where the weld holds the pelvis, (N, 3)/(N, 4)."""
+        from .model import ROOT_ANCHOR
+
+        if not self.model.config.hold_root:
+            raise RuntimeError("set_root_anchor needs a model built with SimConfig(hold_root=True)")
+        self.set_mocap(ROOT_ANCHOR, pos, rot)
+
     def check_targets(self, targets: Tensor) -> Tensor:
         if not isinstance(targets, Tensor) or tuple(targets.shape) != (self.num_envs, NUM_DOFS):
             got = tuple(targets.shape) if isinstance(targets, Tensor) else type(targets).__name__

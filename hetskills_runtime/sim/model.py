@@ -119,6 +119,13 @@ class SimModel:
                 out[body] = (int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j]))
         return out
 
+    def mocap_index(self, body: str) -> int:
+        """Index of mocap body ``body`` in mocap_pos/mocap_quat."""
+        bid = mujoco.mj_name2id(self.mj, mujoco.mjtObj.mjOBJ_BODY, body)
+        if bid < 0 or self.mj.body_mocapid[bid] < 0:
+            raise KeyError(f"'{body}' is not a mocap body of this model")
+        return int(self.mj.body_mocapid[bid])
+
     @cached_property
     def standing_height(self) -> float:
         """Pelvis height of the rest pose standing on the floor."""

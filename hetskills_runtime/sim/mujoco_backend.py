@@ -108,21 +108,10 @@ class MujocoBackend(SimBackend):
     def set_mocap(self, body: str, pos: Tensor, rot: Tensor) -> None:
         """Pose (N, 3)/(N, 4) of mocap body ``body`` for the next steps."""
         m = self.model.mj
-        bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
-        if bid < 0 or m.body_mocapid[bid] < 0:
-            raise KeyError(f"'{body}' is not a mocap body of this model")
-        k = int(m.body_mocapid[bid])
+        k = self.model.mocap_index(body)
         self._ctrl[:, :, m.nu + 3 * k : m.nu + 3 * k + 3] = pos.double().numpy()[:, None]
         q0 = m.nu + 3 * m.nmocap + 4 * k
         self._ctrl[:, :, q0 : q0 + 4] = R.quat_normalize(rot.double()).numpy()[:, None]
-
-    def set_root_anchor(self, pos: Tensor, rot: Tensor) -> None:
-        """Test mode (``SimConfig(hold_root=True)``): where the weld holds the pelvis, (N, 3)/(N, 4)."""
-        from .model import ROOT_ANCHOR
-
-        if not self.model.config.hold_root:
-            raise RuntimeError("set_root_anchor needs a model built with SimConfig(hold_root=True)")
-        self.set_mocap(ROOT_ANCHOR, pos, rot)
 
     # -- stepping ----------------------------------------------------------------------
     def step(self, targets: Tensor) -> SimReadout:
