@@ -424,6 +424,89 @@ def validate(
         raise typer.Exit(1)
 
 
+def _terminate_summary(pred) -> str:
+    """``lifted | timeout 20s``: a predicate tree in one line."""
+    if pred.kind in ("any", "all"):
+        return (" | " if pred.kind == "any" else " & ").join(_terminate_summary(p) for p in pred.of)
+    seconds = getattr(pred, "seconds", None)
+    return f"{pred.kind} {seconds:g}s" if seconds is not None else pred.kind
+
+
+@app.command("plan")
+def plan_command(
+    prompt_file: str = typer.Argument(..., help="the prompt: a Standardized Task Description file, or - for standard input"),
+    out: Path = typer.Option(..., "--out", help="program YAML to write"),
+    scene_file: Optional[Path] = typer.Option(None, "--scene", help="scene YAML (objects: [...]) or a program whose scene to use"),
+    name: Optional[str] = typer.Option(None, "--name", help="program name (default: the prompt file's name, or its title)"),
+    llm: Optional[str] = typer.Option(None, "--llm", help="OpenAI-compatible server URL, e.g. http://localhost:11434/v1 (default: the offline planner)"),
+    model: Optional[str] = typer.Option(None, "--model", help="model name on the server (with --llm)"),
+    api_key_env: Optional[str] = typer.Option(None, "--api-key-env", help="environment variable holding the API key (with --llm)"),
+    rounds: int = typer.Option(4, "--rounds", min=1, help="model answers tried, each repaired with the previous one's errors (with --llm)"),
+    timeout_s: float = typer.Option(120.0, "--timeout", min=0.1, help="seconds to wait for one model answer (with --llm)"),
+    runnable: bool = typer.Option(False, "--runnable", help="also send back what keeps a valid program from running here (with --llm)"),
+) -> None:
+    """Plan a prompt into a program: offline (the paper's Standardized Task Description format, no
+    model), or with a model server (--llm), whose answers are validated and repaired. The program is
+    validated like `hetskills validate`; with --llm, a transcript of every exchange is written
+    beside it (<out stem>.transcript.jsonl)."""
+    from .planner import PlanError, load_scene, plan
+    from .program.compile import runnable_problems
+    from .program.loader import dump_program
+
+    if prompt_file == "-":
+        text, filename = sys.stdin.read(), "<stdin>"
+    else:
+        try:
+            text, filename = Path(prompt_file).read_text(encoding="utf-8"), prompt_file
+        except (OSError, UnicodeDecodeError) as exc:
+            fail(f"{prompt_file}: cannot read the prompt: {getattr(exc, 'strerror', None) or exc}")
+    if name is None and prompt_file != "-":
+        name = "_".join(Path(prompt_file).stem.replace("-", "_").split())
+    llm_config = None
+    if llm is not None:
+        from .planner.llm import LLMConfig
+
+        if model is None:
+            fail("--llm needs --model NAME (the model to ask on that server)")
+        key = None
+        if api_key_env is not None:
+            key = os.environ.get(api_key_env)
+            if not key:
+                fail(f"--api-key-env {api_key_env}: the variable is not set")
+        llm_config = LLMConfig(url=llm, model=model, api_key=key, api_key_env=api_key_env, timeout_s=timeout_s,
+                               max_rounds=rounds, require_runnable=runnable)
+    elif model is not None or api_key_env is not None:
+        fail("--model and --api-key-env need --llm URL")
+    transcript = out.with_name(out.stem + ".transcript.jsonl") if llm_config is not None else None
+    try:
+        scene = load_scene(scene_file) if scene_file is not None else None
+        out.parent.mkdir(parents=True, exist_ok=True)
+        planned = plan(text, scene=scene, name=name, filename=filename, llm=llm_config, transcript=transcript)
+    except PlanError as exc:
+        for line in str(exc).splitlines():
+            err_console.print(line, markup=False, highlight=False, soft_wrap=True)
+        raise typer.Exit(2)
+    except Exception as exc:  # the model server's errors (LLMError): one line
+        if type(exc).__name__ != "LLMError":
+            raise
+        fail(str(exc))
+    program = planned.program
+    header = f"# Planned by `hetskills plan` ({planned.planner}" + (f", {model}, {planned.rounds} round(s)" if llm_config else "") + f") from {filename}.\n"
+    out.write_text(header + dump_program(program), encoding="utf-8")
+    table = Table(title=f"{program.name}: {len(program.units)} units")
+    for col in ("unit", "skill", "terminate"):
+        table.add_column(col)
+    for unit in program.units:
+        table.add_row(unit.name or "", unit.skill, _terminate_summary(unit.terminate))
+    console.print(table)
+    console.print(f"wrote {out}" + (f" (transcript: {planned.transcript})" if planned.transcript else ""), highlight=False)
+    problems = planned.warnings if llm_config is not None else runnable_problems(program)[0]
+    if problems:
+        console.print("valid; cannot run here yet:", highlight=False)
+        for line in problems:
+            console.print(f"  {line}", markup=False, highlight=False, soft_wrap=True)
+
+
 @app.command("exec")
 def exec_program(
     program_file: Path = typer.Argument(..., help="program YAML"),

@@ -15,12 +15,11 @@ scene:
     # A sitter faces +x (yaw 0): "in front of the chair" is +x in the chair's frame.
     - {kind: chair, name: chair, position: [0.5, 4.5, 0.0], yaw: 0.0}
 units:
-  - name: pick_up
+  - name: pick_up_box1
     skill: pick_up
     initialization:
-      # Next to the source table with the box, on its -x side, facing it.
-      spawn: {near: source_table, distance: 0.35, bearing: 3.14159}
-      memory: reset
+      # Next to the source table with the box, on the side toward the origin, facing it.
+      spawn: {near: source_table}
     condition: {object: box1}
     terminate:
       kind: any
@@ -28,15 +27,13 @@ units:
         # "stably lifts the box for several consecutive frames"
         - {kind: lifted, object: box1, height: 0.3, frames: 10}
         - {kind: timeout, seconds: 20}
-    on_failure: {retry: 2}
 
-  - name: carry_to
+  - name: carry_box1
     skill: carry_to
-    initialization: {from_previous: true}
     condition:
       object: box1
       # A path generated from the current position to the front of the target platform.
-      target: {object: target_platform, offset: [-0.75, 0.0]}
+      target: {object: target_platform, offset: [-0.8, 0.0]}
       max_speed: 1.0
       max_acceleration: 1.0
     terminate:
@@ -46,9 +43,8 @@ units:
         - {kind: reached, target: target_platform, radius: 1.0, frames: 5}
         - {kind: timeout, seconds: 30}
 
-  - name: put_down
+  - name: put_down_box1
     skill: put_down
-    initialization: {from_previous: true}
     condition: {object: box1, target: target_platform, placement: [0.0, 0.0]}
     terminate:
       kind: any
@@ -59,7 +55,6 @@ units:
 
   - name: walk_to_chair
     skill: path_follow
-    initialization: {from_previous: true}
     condition:
       target: {object: chair, offset: [0.8, 0.0]}
       max_speed: 1.2
@@ -70,9 +65,8 @@ units:
         - {kind: reached, target: {object: chair, offset: [0.8, 0.0]}, radius: 0.3, frames: 5}
         - {kind: timeout, seconds: 30}
 
-  - name: sit_and_stand
+  - name: sit_on_chair
     skill: scene_interaction
-    initialization: {from_previous: true}
     condition:
       object: chair
       # Turn toward the chair (back to the seat), sit down, stand up: one duration per target pose.
@@ -82,9 +76,8 @@ units:
         - {pose: stand, duration: 2.0}
     terminate: {kind: schedule_complete}
 
-  - name: cartwheel
+  - name: text_to_motion
     skill: text_to_motion
-    initialization: {from_previous: true}
     # "Set both prompts to 'a person doing cartwheel'"
     condition: {arm_prompt: a person doing cartwheel, body_prompt: a person doing cartwheel}
     terminate: {kind: never}

@@ -2,8 +2,8 @@
 # language embedding after each one's duration.
 name: punch_kick_cartwheel
 description: >-
-  A humanoid sequentially performs three text-conditioned motions, punching, kicking and
-  cartwheeling, each for a specified duration.
+  A humanoid sequentially performs three text-conditioned motions, including punching,
+  kicking, and cartwheeling, each for a specified duration.
 units:
   - name: punch
     skill: text_to_motion

@@ -23,19 +23,19 @@ units:
       kind: any
       of:
         - {kind: reached, target: {object: chair, offset: [0.8, 0.0]}, radius: 0.3, frames: 5}
-        - {kind: timeout, seconds: 20}
-  - name: sit_hold_stand
+        - {kind: timeout, seconds: 30}
+  - name: sit_on_chair
     skill: scene_interaction
     condition:
       object: chair
       # Sit down, hold the seated pose, stand back up; a duration for each target frame.
       schedule:
-        - {pose: turn, duration: 1.0}
-        - {pose: sit, duration: 1.5}
+        - {pose: turn, duration: 1.5}
         - {pose: sit, duration: 2.0}
-        - {pose: stand, duration: 1.5}
+        - {pose: sit, duration: 2.0}
+        - {pose: stand, duration: 2.0}
     terminate: {kind: schedule_complete}
-  - name: strike
+  - name: strike_target
     skill: strike
     # Move toward the target and knock it down with a full-body kick.
     condition: {target: target, style: kick}
@@ -45,7 +45,7 @@ units:
         # "the target object remains in a knocked-down orientation"
         - {kind: knocked_down, object: target, angle: 78, frames: 15}
         - {kind: timeout, seconds: 20}
-  - name: celebrate
+  - name: text_to_motion
     skill: text_to_motion
     condition: {prompt: "a person jumping up and down, with their hands above their head."}
     terminate: {kind: never}

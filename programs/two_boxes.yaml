@@ -19,7 +19,7 @@ units:
   - name: pick_up_box1
     skill: pick_up
     initialization:
-      spawn: {near: table1, distance: 0.35, bearing: 3.14159}
+      spawn: {near: table1}
     condition: {object: box1}
     terminate:
       kind: any
@@ -30,7 +30,7 @@ units:
     skill: carry_to
     condition:
       object: box1
-      target: {object: desk, offset: [-0.8, 0.0]}
+      target: {object: desk, offset: [-0.85, 0.0]}
       max_speed: 1.0
     terminate:
       kind: any
@@ -51,12 +51,12 @@ units:
   - name: walk_to_table2
     skill: path_follow
     condition:
-      target: {object: table2, offset: [-0.65, 0.0]}
+      target: {object: table2, offset: [-0.8, 0.0]}
       max_speed: 1.2
     terminate:
       kind: any
       of:
-        - {kind: reached, target: table2, radius: 0.8, frames: 5}
+        - {kind: reached, target: table2, radius: 1.0, frames: 5}
         - {kind: timeout, seconds: 30}
 
   # Box 2: the same pick-up, carry-to and put-down procedure.
@@ -72,7 +72,7 @@ units:
     skill: carry_to
     condition:
       object: box2
-      target: {object: desk, offset: [-0.8, 0.0]}
+      target: {object: desk, offset: [-0.85, 0.0]}
       max_speed: 1.0
     terminate:
       kind: any

@@ -34,18 +34,17 @@ def long_horizon() -> Program:
             chair("chair", [0.5, 4.5, 0.0], yaw=0.0),
         ),
         units=seq(
-            pick_up("box1", name="pick_up", init=spawn(near="source_table", distance=0.35, bearing=PI), memory="reset",
-                    until=lifted("box1", height=0.3, frames=10) | timeout(20), on_failure=2),
-            carry_to(relative("target_platform", -0.75, 0.0), object="box1", max_speed=1.0, max_acceleration=1.0, name="carry_to",
-                     init=from_previous(), until=reached("target_platform", radius=1.0, frames=5) | timeout(30)),
-            put_down("target_platform", object="box1", placement=(0.0, 0.0), name="put_down", init=from_previous(),
+            pick_up("box1", name="pick_up_box1", init=spawn(near="source_table"),
+                    until=lifted("box1", height=0.3, frames=10) | timeout(20)),
+            carry_to(relative("target_platform", -0.8, 0.0), object="box1", max_speed=1.0, max_acceleration=1.0, name="carry_box1",
+                     until=reached("target_platform", radius=1.0, frames=5) | timeout(30)),
+            put_down("target_platform", object="box1", placement=(0.0, 0.0), name="put_down_box1",
                      until=placed("box1", on="target_platform", frames=10, released=True) | timeout(20)),
-            path_follow(front_of_chair, max_speed=1.2, max_acceleration=1.0, name="walk_to_chair", init=from_previous(),
+            path_follow(front_of_chair, max_speed=1.2, max_acceleration=1.0, name="walk_to_chair",
                         until=reached(front_of_chair, radius=0.3, frames=5) | timeout(30)),
             scene_interaction("chair", pose_target("turn", 1.5), pose_target("sit", 2.0), pose_target("stand", 2.0),
-                              name="sit_and_stand", init=from_previous(), until=schedule_complete()),
-            text_to_motion(arm="a person doing cartwheel", body="a person doing cartwheel", name="cartwheel",
-                           init=from_previous(), until=never()),
+                              name="sit_on_chair", until=schedule_complete()),
+            text_to_motion(arm="a person doing cartwheel", body="a person doing cartwheel", name="text_to_motion", until=never()),
         ),
     )
 
@@ -53,9 +52,9 @@ def long_horizon() -> Program:
 def two_boxes() -> Program:
     def pick_and_place(n: int, placement: tuple[float, float], first: bool):
         return seq(
-            pick_up(f"box{n}", name=f"pick_up_box{n}", init=spawn(near="table1", distance=0.35, bearing=PI) if first else None,
+            pick_up(f"box{n}", name=f"pick_up_box{n}", init=spawn(near="table1") if first else None,
                     until=lifted(f"box{n}", height=0.3, frames=10) | timeout(20)),
-            carry_to(relative("desk", -0.8, 0.0), object=f"box{n}", max_speed=1.0, name=f"carry_box{n}",
+            carry_to(relative("desk", -0.85, 0.0), object=f"box{n}", max_speed=1.0, name=f"carry_box{n}",
                      until=reached("desk", radius=1.0, frames=5) | timeout(30)),
             put_down("desk", object=f"box{n}", placement=placement, name=f"put_down_box{n}",
                      until=placed(f"box{n}", on="desk", frames=10) | timeout(20)),
@@ -74,8 +73,8 @@ def two_boxes() -> Program:
         ),
         units=seq(
             pick_and_place(1, (0.0, -0.35), first=True),
-            path_follow(relative("table2", -0.65, 0.0), max_speed=1.2, name="walk_to_table2",
-                        until=reached("table2", radius=0.8, frames=5) | timeout(30)),
+            path_follow(relative("table2", -0.8, 0.0), max_speed=1.2, name="walk_to_table2",
+                        until=reached("table2", radius=1.0, frames=5) | timeout(30)),
             pick_and_place(2, (0.0, 0.35), first=False),
         ),
     )
@@ -91,11 +90,11 @@ def sit_strike_celebrate() -> Program:
         )
         .object(chair("chair", [3.0, 0.0, 0.0], yaw=PI), strike_target("target", [0.5, -2.5, 0.0]))
         .path_follow(front, shape="straight", max_speed=1.2, name="walk_to_chair", init=spawn([0.0, 0.0], 0.0),
-                     until=reached(front, radius=0.3, frames=5) | timeout(20))
-        .scene_interaction("chair", pose_target("turn", 1.0), pose_target("sit", 1.5), pose_target("sit", 2.0),
-                           pose_target("stand", 1.5), name="sit_hold_stand", until=schedule_complete())
-        .strike("target", "kick", name="strike", until=knocked_down("target", angle=78, frames=15) | timeout(20))
-        .text_to_motion("a person jumping up and down, with their hands above their head.", name="celebrate", until=never())
+                     until=reached(front, radius=0.3, frames=5) | timeout(30))
+        .scene_interaction("chair", pose_target("turn", 1.5), pose_target("sit", 2.0), pose_target("sit", 2.0),
+                           pose_target("stand", 2.0), name="sit_on_chair", until=schedule_complete())
+        .strike("target", "kick", name="strike_target", until=knocked_down("target", angle=78, frames=15) | timeout(20))
+        .text_to_motion("a person jumping up and down, with their hands above their head.", name="text_to_motion", until=never())
         .build()
     )
 
@@ -103,8 +102,8 @@ def sit_strike_celebrate() -> Program:
 def punch_kick_cartwheel() -> Program:
     return program(
         "punch_kick_cartwheel",
-        description="A humanoid sequentially performs three text-conditioned motions, punching, kicking and cartwheeling, each "
-        "for a specified duration.",
+        description="A humanoid sequentially performs three text-conditioned motions, including punching, kicking, and "
+        "cartwheeling, each for a specified duration.",
         units=seq(
             text_to_motion("person was fighting with a left punch", name="punch", until=duration(5)),
             text_to_motion("a person kicks forward.", name="forward_kick", until=duration(3)),

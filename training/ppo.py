@@ -30,7 +30,9 @@ class PPOConfig:
     lambda_mr: float = 1e-3
     lambda_ar: float = 5e-3
     ar_phi: float = 0.99
-    desired_kl: float | None = 0.01  # adaptive policy learning rate (rsl_rl's schedule); None = fixed
+    # None = the paper's fixed Adam rate. rsl_rl's adaptive schedule (a float target) collapses to its 1e-6 floor
+    # with a fixed log std of -2.9: over 69 action dimensions a tiny mean shift already exceeds a KL of 0.01.
+    desired_kl: float | None = None
 
 
 def gaussian_log_prob(actions: Tensor, mean: Tensor, log_std: float) -> Tensor:

@@ -203,12 +203,21 @@ class TrackingTrainer:
         if "policy_opt" in state:
             self.policy_opt.load_state_dict(state["policy_opt"])
             self.critic_opt.load_state_dict(state["critic_opt"])
+            self._apply_config_learning_rates()
         if len(state["sampler"]["failure_rate"]) == len(self.library):
             self.task.sampler.load_state_dict(state["sampler"])
         self.generator.set_state(state["generator"])
         self.iteration, self.samples, self.wall_time = state["iteration"], state["samples"], state["wall_time"]
         self._trim_metrics()
         return True
+
+    def _apply_config_learning_rates(self) -> None:
+        """The config's rates win over the checkpoint's, except a policy rate the adaptive schedule owns."""
+        if self.cfg.ppo.desired_kl is None:
+            for group in self.policy_opt.param_groups:
+                group["lr"] = self.cfg.ppo.policy_lr
+        for group in self.critic_opt.param_groups:
+            group["lr"] = self.cfg.ppo.critic_lr
 
     def _trim_metrics(self) -> None:
         """Drops log lines of iterations after the checkpoint (they are about to be redone)."""
