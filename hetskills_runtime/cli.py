@@ -450,6 +450,7 @@ def plan_command(
     validated like `hetskills validate`; with --llm, a transcript of every exchange is written
     beside it (<out stem>.transcript.jsonl)."""
     from .planner import PlanError, load_scene, plan
+    from .planner.llm import LLMError
     from .program.compile import runnable_problems
     from .program.loader import dump_program
 
@@ -486,9 +487,7 @@ def plan_command(
         for line in str(exc).splitlines():
             err_console.print(line, markup=False, highlight=False, soft_wrap=True)
         raise typer.Exit(2)
-    except Exception as exc:  # the model server's errors (LLMError): one line
-        if type(exc).__name__ != "LLMError":
-            raise
+    except LLMError as exc:  # the model server's errors: one line
         fail(str(exc))
     program = planned.program
     header = f"# Planned by `hetskills plan` ({planned.planner}" + (f", {model}, {planned.rounds} round(s)" if llm_config else "") + f") from {filename}.\n"

@@ -102,6 +102,8 @@ class MotionState:
 
 _LERP_FIELDS = ("body_pos", "body_vel", "body_angvel", "hinge_vel", "contacts", "contacts_smooth")
 _SLERP_FIELDS = ("body_rot", "local_rot")
+# A query within this fraction of a frame of a stored frame reads that frame (1e-3 of 1/30 s: 33 us).
+_ON_FRAME = 1e-3
 
 
 def _moving_average(x: np.ndarray, window: int) -> np.ndarray:
@@ -177,19 +179,24 @@ class MotionLibrary:
         if isinstance(clip_ids, (list, tuple)) and clip_ids and isinstance(clip_ids[0], str):
             clip_ids = [self.index_of(c) for c in clip_ids]
         idx = torch.as_tensor(clip_ids, dtype=torch.long, device=self.start.device).reshape(-1)
-        t = torch.as_tensor(times, dtype=torch.float32, device=self.start.device).reshape(-1)
+        t = torch.as_tensor(times, dtype=torch.float64, device=self.start.device).reshape(-1)
         if t.numel() == 1 and idx.numel() > 1:
             t = t.expand(idx.numel())
         if t.shape != idx.shape:
             raise ValueError(f"state(): {idx.numel()} clip ids but {t.numel()} times")
         if (idx < 0).any() or (idx >= len(self)).any():
             raise IndexError(f"state(): clip index out of range 0..{len(self) - 1}")
-        t = torch.minimum(t.clamp_min(0.0), self.durations[idx])
-        frame = t * self.fps[idx]
+        t = torch.minimum(t.clamp_min(0.0), self.durations[idx].double())
+        frame = t * self.fps[idx].double()  # float64: k / fps * fps lands on k
         f0 = torch.minimum(frame.floor().long(), self.num_frames[idx] - 1)
         f1 = torch.minimum(f0 + 1, self.num_frames[idx] - 1)
-        w = (frame - f0.float()).clamp(0.0, 1.0)
+        w = (frame - f0.double()).clamp(0.0, 1.0).float()
         g0, g1 = self.start[idx] + f0, self.start[idx] + f1
+        on_frame = (w < _ON_FRAME) | (w > 1.0 - _ON_FRAME)
+        if bool(on_frame.all()):  # every query on a stored frame (training's case): gathers only
+            g = torch.where(w > 0.5, g1, g0)
+            out = {n: self._data[n][g] for n in _LERP_FIELDS + _SLERP_FIELDS + ("hinge_pos",)}
+            return MotionState(root_pos=out["body_pos"][:, 0], root_rot=out["body_rot"][:, 0], **out)
         out = {}
         for n in _LERP_FIELDS:
             a, b = self._data[n][g0], self._data[n][g1]

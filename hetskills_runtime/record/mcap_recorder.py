@@ -397,17 +397,18 @@ class McapRecorder:
         for env, row in zip(envs, rows):
             entities.append(self._humanoid_entity(env, stamp, bp[row], br[row]))
         entities.extend(self._object_entities(stamp, envs, rows, opos, orot))
-        self._write(TOPIC_SCENE, ns, {"deletions": [], "entities": entities})
-        if q is not None:
-            t = ns / 1e9
-            for env, row in zip(envs, rows):
-                msg: dict[str, Any] = {"env": env, "time": t, "qpos": q[row].tolist()}
-                if nfree:
-                    msg["object_qpos"] = self._object_qpos(row, opos, orot)
-                self._write(TOPIC_QPOS, ns, msg)
-        self._last_ns = max(self._last_ns, ns)
-        self._frames += 1
-        self._info.update(frames=str(self._frames), end_time_ns=str(self._last_ns))
+        with self._state.critical():  # a signal waits for the whole frame: /scene and /humanoid/qpos agree
+            self._write(TOPIC_SCENE, ns, {"deletions": [], "entities": entities})
+            if q is not None:
+                t = ns / 1e9
+                for env, row in zip(envs, rows):
+                    msg: dict[str, Any] = {"env": env, "time": t, "qpos": q[row].tolist()}
+                    if nfree:
+                        msg["object_qpos"] = self._object_qpos(row, opos, orot)
+                    self._write(TOPIC_QPOS, ns, msg)
+            self._last_ns = max(self._last_ns, ns)
+            self._frames += 1
+            self._info.update(frames=str(self._frames), end_time_ns=str(self._last_ns))
 
     def readout(self, time_s: float, readout: "SimReadout", env_ids=None) -> None:
         """:meth:`frame` from a :class:`~..sim.backend.SimReadout` (qpos from the pelvis pose and hinges)."""

@@ -19,6 +19,7 @@ from torch import Tensor
 
 from ..character import rotations as R
 from ..character.kinematics import depth_levels, hinges_to_local_rot
+from . import fused_kernels
 
 
 @dataclass
@@ -30,6 +31,17 @@ class BodyState:
 
 
 def body_state(
+    parents: np.ndarray, offsets: Tensor, root_pos: Tensor, root_rot: Tensor, root_vel: Tensor, root_angvel_local: Tensor,
+    hinge_pos: Tensor, hinge_vel: Tensor,
+) -> BodyState:
+    """Body states from generalized coordinates: the fused CPU kernel where it applies
+    (:mod:`.fused_kernels`, float32), else :func:`body_state_torch`."""
+    if fused_kernels.available(root_pos, hinge_pos):
+        return BodyState(*fused_kernels.body_state(parents, offsets, root_pos, root_rot, root_vel, root_angvel_local, hinge_pos, hinge_vel))
+    return body_state_torch(parents, offsets, root_pos, root_rot, root_vel, root_angvel_local, hinge_pos, hinge_vel)
+
+
+def body_state_torch(
     parents: np.ndarray, offsets: Tensor, root_pos: Tensor, root_rot: Tensor, root_vel: Tensor, root_angvel_local: Tensor,
     hinge_pos: Tensor, hinge_vel: Tensor,
 ) -> BodyState:

@@ -21,6 +21,7 @@ from torch import Tensor
 
 from ..character import rotations as R
 from ..character.skeleton import NUM_BODIES
+from . import fused_kernels
 
 PROPRIO_DIM = NUM_BODIES * (6 + 3 + 3) + 1  # 289
 GOAL_FRAME_DIM = NUM_BODIES * (3 + 3 + 6 + 6 + 3 + 3)  # 576
@@ -82,3 +83,12 @@ def goal_features(state, references: list) -> Tensor:
         ],
         dim=-1,
     )
+
+
+def tracking_features(state, references: list) -> tuple[Tensor, Tensor]:
+    """(proprioception (N, 289), goal features (N, K * 576)) of ``state`` (body_pos/rot/vel/angvel)
+    against the K references: one fused CPU kernel where it applies (:mod:`.fused_kernels`),
+    else :func:`proprioception` and :func:`goal_features`."""
+    if fused_kernels.available(state.body_pos, *(r.body_pos for r in references)):
+        return fused_kernels.observations(state.body_pos, state.body_rot, state.body_vel, state.body_angvel, references)
+    return proprioception(state.body_pos, state.body_rot, state.body_vel, state.body_angvel), goal_features(state, references)

@@ -20,7 +20,7 @@ from ...character.skeleton import NUM_DOFS, body_index
 from ...motion.library import MotionLibrary, MotionState
 from ..backend import HumanoidState, SimReadout, make_backend
 from ..model import SimConfig, SimModel
-from ..observations import GOAL_FRAME_DIM, PROPRIO_DIM, goal_features, proprioception
+from ..observations import GOAL_FRAME_DIM, PROPRIO_DIM, tracking_features
 from .sampling import FailureRateSampler
 from .tracking_rewards import TrackingRewardConfig, tracking_reward
 
@@ -83,7 +83,7 @@ class TrackingTask:
         self.sampler = FailureRateSampler(len(library), self.generator)
         n = self.num_envs
         self.clip = torch.zeros(n, dtype=torch.long)
-        self.time = torch.zeros(n)
+        self.time = torch.zeros(n, dtype=torch.float64)  # float64: exact frame times over long episodes
         self.elapsed = torch.zeros(n)
         self.prev_action = torch.zeros(n, NUM_DOFS)
         self.readout: SimReadout | None = None
@@ -103,8 +103,12 @@ class TrackingTask:
         if times is None:
             span = (self.library.durations[clips] - self.cfg.future_frames * self.dt).clamp_min(0.0)
             rsi = torch.rand(len(ids), generator=self.generator) < self.cfg.rsi_probability
-            times = torch.where(rsi, torch.rand(len(ids), generator=self.generator) * span, torch.zeros(len(ids)))
-        times = torch.as_tensor(times, dtype=torch.float32)
+            # On the clip's frame grid: with the control rate a multiple of the clip rate, every
+            # later reference query also lands on a stored frame (no interpolation).
+            fps = self.library.fps[clips].double()
+            start_frame = (torch.rand(len(ids), generator=self.generator, dtype=torch.float64) * span.double() * fps).floor()
+            times = torch.where(rsi, start_frame / fps, torch.zeros(len(ids), dtype=torch.float64))
+        times = torch.as_tensor(times, dtype=torch.float64)
         self.clip[ids], self.time[ids], self.elapsed[ids] = clips, times, 0.0
         ref = self.library.state(clips, times)
         self.readout = self.sim.reset(ids, reference_to_sim_state(ref, self.cfg.init_height_offset))
@@ -122,8 +126,8 @@ class TrackingTask:
         return [_rows(both, slice(k * n, (k + 1) * n)) for k in range(steps)]
 
     def _observation(self, readout, future: list[MotionState], prev_action: Tensor) -> TrackingObservation:
-        proprio = proprioception(readout.body_pos, readout.body_rot, readout.body_vel, readout.body_angvel)
-        return TrackingObservation(proprio, goal_features(readout, future), prev_action.clone())
+        proprio, goal = tracking_features(readout, future)
+        return TrackingObservation(proprio, goal, prev_action.clone())
 
     def observe(self) -> TrackingObservation:
         return self._observation(self.readout, self._references(self.clip, self.time)[1:], self.prev_action)

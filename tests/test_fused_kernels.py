@@ -1,0 +1,87 @@
+"""The fused CPU kernels compute what the torch kernels compute (to float32 rounding), the
+switch that turns them off works, and the library's on-frame fast path reads stored frames."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from hetskills_runtime.character import rotations as R
+from hetskills_runtime.character.kinematics import hinges_to_local_rot
+from hetskills_runtime.character.skeleton import smpl_skeleton
+from hetskills_runtime.motion.clip import MotionClip
+from hetskills_runtime.motion.library import MotionLibrary
+from hetskills_runtime.motion import library as library_module
+from hetskills_runtime.sim import fused_kernels
+from hetskills_runtime.sim.body_kinematics import body_state, body_state_torch
+from hetskills_runtime.sim.observations import goal_features, proprioception, tracking_features
+
+pytestmark = pytest.mark.skipif(fused_kernels.numba is None, reason="numba not installed")
+
+
+def _random_state(n: int, g: torch.Generator):
+    q = lambda: R.quat_normalize(torch.randn(n, 24, 4, generator=g))  # noqa: E731
+    v = lambda: torch.randn(n, 24, 3, generator=g)  # noqa: E731
+    return SimpleNamespace(body_pos=v(), body_rot=q(), body_vel=v(), body_angvel=v())
+
+
+def test_observations_match_the_torch_kernels():
+    g = torch.Generator().manual_seed(3)
+    state, refs = _random_state(7, g), [_random_state(7, g) for _ in range(2)]
+    proprio, goal = fused_kernels.observations(state.body_pos, state.body_rot, state.body_vel, state.body_angvel, refs)
+    torch.testing.assert_close(proprio, proprioception(state.body_pos, state.body_rot, state.body_vel, state.body_angvel), atol=1e-5, rtol=0)
+    torch.testing.assert_close(goal, goal_features(state, refs), atol=1e-5, rtol=0)
+    assert goal.shape == (7, 2 * 576) and proprio.shape == (7, 289)
+
+
+def test_body_state_matches_the_torch_kernel():
+    skeleton = smpl_skeleton()
+    parents, offsets = skeleton.parents, torch.as_tensor(skeleton.offsets, dtype=torch.float32)
+    g = torch.Generator().manual_seed(5)
+    n = 9
+    args = (torch.randn(n, 3, generator=g), R.quat_normalize(torch.randn(n, 4, generator=g)), torch.randn(n, 3, generator=g),
+            torch.randn(n, 3, generator=g), torch.randn(n, 69, generator=g), torch.randn(n, 69, generator=g))
+    fused = body_state(parents, offsets, *args)  # dispatches to the fused kernel on the CPU
+    reference = body_state_torch(parents, offsets, *args)
+    for name in ("pos", "rot", "vel", "angvel"):
+        torch.testing.assert_close(getattr(fused, name), getattr(reference, name), atol=2e-5, rtol=1e-5)
+
+
+def test_switch_off_uses_the_torch_kernels(monkeypatch):
+    g = torch.Generator().manual_seed(4)
+    state, refs = _random_state(3, g), [_random_state(3, g)]
+    assert fused_kernels.available(state.body_pos)
+    monkeypatch.setenv("HETSKILLS_FUSED", "0")
+    assert not fused_kernels.available(state.body_pos)
+    proprio, goal = tracking_features(state, refs)
+    assert torch.equal(goal, goal_features(state, refs))
+    assert not fused_kernels.available(torch.zeros(1, device="meta"))
+
+
+def test_on_frame_queries_read_the_stored_frames(monkeypatch):
+    rng = np.random.default_rng(0)
+    clips = []
+    for k, t in enumerate((40, 25)):
+        hinges = torch.tensor(rng.uniform(-0.6, 0.6, size=(t, 69)))
+        root_q = R.quat_normalize(torch.tensor(rng.normal(size=(t, 4)) * 0.1 + [1, 0, 0, 0]))
+        root = np.cumsum(rng.normal(scale=0.02, size=(t, 3)), axis=0) + [0, 0, 0.9]
+        clips.append(MotionClip(30.0, root, hinges_to_local_rot(hinges, root_q).numpy(), name=f"c{k}"))
+    lib = MotionLibrary.from_clips(clips)
+    ids = torch.tensor([0, 1, 0, 1, 0])
+    exact = torch.tensor([0.0, 3.0, 17.0, 24.0, 39.0], dtype=torch.float64) / 30.0
+    noisy = exact + torch.tensor([0.0, 1e-6, -1e-6, 0.0, 0.0], dtype=torch.float64)  # float noise stays on the frame
+    fast = lib.state(ids, noisy)
+    monkeypatch.setattr(library_module, "_ON_FRAME", -1.0)  # force interpolation everywhere
+    slow = lib.state(ids, exact)
+    for name in ("body_pos", "body_vel", "hinge_pos", "hinge_vel", "contacts_smooth"):
+        torch.testing.assert_close(getattr(fast, name), getattr(slow, name), atol=1e-4, rtol=0)
+    dot = (fast.body_rot * slow.body_rot).sum(-1).abs()
+    torch.testing.assert_close(dot, torch.ones_like(dot), atol=1e-5, rtol=0)
+    # Between frames, the interpolating path still runs.
+    monkeypatch.setattr(library_module, "_ON_FRAME", 1e-3)
+    half = lib.state(torch.tensor([0]), torch.tensor([0.5 / 30.0]))
+    ends = lib.state(torch.tensor([0, 0]), torch.tensor([0.0, 1.0 / 30.0]))
+    torch.testing.assert_close(half.body_pos[0], ends.body_pos.mean(0), atol=1e-6, rtol=0)
