@@ -5,6 +5,10 @@
   usual     one MjData per environment, a Python loop of mj_step per substep and environment,
             per-environment numpy observations (how a gymnasium MujocoEnv under SyncVectorEnv runs)
 
+Both baselines replay states and controls recorded from ours (the humanoid tracking clips under
+PD control, resets included), so all three simulate the same contacts: a humanoid lying on the
+floor costs more per step than one standing, and a fallen rest pose would flatter ours.
+
     python benchmarks/env_throughput.py [--library DIR] [--sizes 1 16 64 256] [--seconds 5]
 
 Prints a table and writes benchmarks/results/env_throughput.json. Targets at N = 256:
@@ -31,6 +35,9 @@ from hetskills_runtime.sim.model import SimModel
 from hetskills_runtime.sim.tasks.tracking import TrackingConfig, TrackingTask
 
 
+WORKLOAD_STEPS = 30  # steps of the tracking task whose states and controls the baselines replay
+
+
 def _timed(step, min_seconds: float, min_iters: int = 3) -> float:
     """Seconds per call of ``step`` (after one warm-up call)."""
     step()
@@ -41,44 +48,54 @@ def _timed(step, min_seconds: float, min_iters: int = 3) -> float:
     return (time.perf_counter() - start) / iters
 
 
-def bench_ours(library: MotionLibrary, n: int, seconds: float) -> float:
+def bench_ours(library: MotionLibrary, n: int, seconds: float) -> tuple[float, list[tuple[np.ndarray, np.ndarray]]]:
+    """Steps/s of the tracking task (PD targets: the next reference frame), and the work it did:
+    (states before, controls) of some of its steps, which the baselines replay."""
     task = TrackingTask(library, TrackingConfig(num_envs=n, seed=0))
     task.reset()
     per = _timed(lambda: task.step(task.reference(1).hinge_pos), seconds)
+    work = []
+    for _ in range(WORKLOAD_STEPS):
+        before = task.sim.states.copy()
+        task.step(task.reference(1).hinge_pos)
+        work.append((before, task.sim.controls.copy()))
     task.close()
-    return n / per
+    return n / per, work
 
 
-def bench_physics(model: SimModel, n: int, seconds: float) -> float:
+def bench_physics(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]], seconds: float) -> float:
+    """Bare mujoco.rollout of the same states and controls, all cores, nothing else."""
     m = model.mj
+    n = work[0][0].shape[0]
     threads = min(os.cpu_count() or 1, n)
     datas = [mujoco.MjData(m) for _ in range(threads)]
-    d = mujoco.MjData(m)
-    mujoco.mj_forward(m, d)
-    state0 = np.empty(model.state_size)
-    mujoco.mj_getState(m, d, state0, model.state_spec)
-    states = np.tile(state0, (n, 1))
     substeps = model.config.substeps
-    ctrl = np.zeros((n, substeps, m.nu))
     out_state = np.empty((n, substeps, model.state_size))
     out_sensor = np.empty((n, substeps, m.nsensordata))
     models = [m] * n
+    spec = int(_control_spec(m))
+    i = 0
 
     def step() -> None:
-        rollout.rollout(models, datas, states, ctrl, nstep=substeps, state=out_state, sensordata=out_sensor, persistent_pool=True, skip_checks=True)
-        states[:] = out_state[:, -1]
+        nonlocal i
+        states, ctrl = work[i % len(work)]
+        i += 1
+        rollout.rollout(models, datas, states, ctrl, control_spec=spec, nstep=substeps, state=out_state, sensordata=out_sensor,
+                        persistent_pool=True, skip_checks=True)
 
     return n / _timed(step, seconds)
 
 
-def bench_usual(model: SimModel, n: int, seconds: float) -> float:
+def bench_usual(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]], seconds: float) -> float:
+    """One MjData per environment, a Python loop of mj_step, per-environment numpy observations;
+    each step starts from the recorded state, with the recorded controls."""
     m = model.mj
+    n = work[0][0].shape[0]
     datas = [mujoco.MjData(m) for _ in range(n)]
-    for d in datas:
-        mujoco.mj_forward(m, d)
     bodies = model.body_ids
     substeps = model.config.substeps
-    ctrl = np.zeros(m.nu)
+    spec = model.state_spec
+    i = 0
 
     def observe(d: mujoco.MjData) -> np.ndarray:
         root = d.xpos[bodies[0]]
@@ -91,15 +108,26 @@ def bench_usual(model: SimModel, n: int, seconds: float) -> float:
         return np.concatenate([rel.ravel(), rot.ravel(), vel.ravel(), d.qvel, [root[2]]])
 
     def step() -> None:
+        nonlocal i
+        states, ctrl = work[i % len(work)]
+        i += 1
         obs = []
-        for d in datas:
-            d.ctrl[:] = ctrl
+        for e, d in enumerate(datas):
+            mujoco.mj_setState(m, d, states[e], spec)
+            d.ctrl[:] = ctrl[e, 0, : m.nu]
             for _ in range(substeps):
                 mujoco.mj_step(m, d)
             obs.append(observe(d))
         np.stack(obs)
 
     return n / _timed(step, seconds)
+
+
+def _control_spec(m: mujoco.MjModel):
+    spec = mujoco.mjtState.mjSTATE_CTRL
+    if m.nmocap:
+        spec |= mujoco.mjtState.mjSTATE_MOCAP_POS | mujoco.mjtState.mjSTATE_MOCAP_QUAT
+    return spec
 
 
 def main() -> None:
@@ -118,9 +146,9 @@ def main() -> None:
     rows = []
     print(f"{'N':>5} {'ours':>10} {'physics':>10} {'usual':>10} {'ours/physics':>13} {'ours/usual':>11}   (control steps/s)")
     for n in args.sizes:
-        ours = bench_ours(library, n, args.seconds)
-        physics = bench_physics(model, n, args.seconds)
-        usual = bench_usual(model, n, args.seconds)
+        ours, work = bench_ours(library, n, args.seconds)
+        physics = bench_physics(model, work, args.seconds)
+        usual = bench_usual(model, work, args.seconds)
         rows.append({"num_envs": n, "ours": ours, "physics": physics, "usual": usual, "ours_over_physics": ours / physics, "ours_over_usual": ours / usual})
         print(f"{n:>5} {ours:>10.0f} {physics:>10.0f} {usual:>10.0f} {ours / physics:>13.2f} {ours / usual:>11.2f}", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)

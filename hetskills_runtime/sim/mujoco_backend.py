@@ -113,6 +113,14 @@ class MujocoBackend(SimBackend):
         q0 = m.nu + 3 * m.nmocap + 4 * k
         self._ctrl[:, :, q0 : q0 + 4] = R.quat_normalize(rot.double()).numpy()[:, None]
 
+    @property
+    def controls(self) -> np.ndarray:
+        """(N, substeps, control size) of the latest step: ctrl, then mocap positions and quaternions
+        (``control_spec``), as given to ``mujoco.rollout``. Read-only view."""
+        view = self._ctrl.view()
+        view.flags.writeable = False
+        return view
+
     # -- stepping ----------------------------------------------------------------------
     def step(self, targets: Tensor) -> SimReadout:
         bad_targets = self.check_targets(targets).numpy()
