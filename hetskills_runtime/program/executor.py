@@ -24,7 +24,7 @@ from ..character.skeleton import NUM_DOFS
 from ..motion.library import MotionLibrary, MotionState
 from ..sim.backend import HumanoidState, make_backend
 from ..sim.model import SimModel
-from ..sim.observations import goal_frame, proprioception
+from ..sim.observations import tracking_features
 from .compile import ExecutionPlan
 from .models import Retry, TrackingUnit
 from .predicates import StepContext, TerminateEvaluator
@@ -191,9 +191,7 @@ class ProgramExecutor:
         for _ in range(steps):
             clip_t = start_t + elapsed * speed
             refs = [align_reference(self.library.state([clip] * n, [min(clip_t + k * self.dt * speed, end_t)] * n), yaw, shift) for k in (1, 2)]
-            proprio = proprioception(readout.body_pos[env_ids], readout.body_rot[env_ids], readout.body_vel[env_ids], readout.body_angvel[env_ids])
-            sub = _Rows(readout, env_ids)
-            goal = torch.cat([goal_frame(sub.body_pos, sub.body_rot, sub.body_vel, sub.body_angvel, r.body_pos, r.body_rot, r.body_vel, r.body_angvel) for r in refs], -1)
+            proprio, goal = tracking_features(_Rows(readout, env_ids), refs)
             with torch.no_grad():
                 latents = encoder(proprio, goal, self.prev_action[env_ids])
                 action = self.plan.decoder(proprio, latents)
