@@ -144,13 +144,15 @@ def main() -> None:
     library = MotionLibrary(args.library)
     model = SimModel()
     rows = []
-    print(f"{'N':>5} {'ours':>10} {'physics':>10} {'usual':>10} {'ours/physics':>13} {'ours/usual':>11}   (control steps/s)")
+    print(f"{'N':>5} {'ours':>10} {'physics':>10} {'usual':>10} {'ours/physics':>13} {'ours/usual':>11} {'physics/usual':>14}   (control steps/s)")
     for n in args.sizes:
         ours, work = bench_ours(library, n, args.seconds)
         physics = bench_physics(model, work, args.seconds)
         usual = bench_usual(model, work, args.seconds)
-        rows.append({"num_envs": n, "ours": ours, "physics": physics, "usual": usual, "ours_over_physics": ours / physics, "ours_over_usual": ours / usual})
-        print(f"{n:>5} {ours:>10.0f} {physics:>10.0f} {usual:>10.0f} {ours / physics:>13.2f} {ours / usual:>11.2f}", flush=True)
+        rows.append({"num_envs": n, "ours": ours, "physics": physics, "usual": usual, "ours_over_physics": ours / physics,
+                     "ours_over_usual": ours / usual, "physics_over_usual": physics / usual})
+        # physics/usual is the most any environment on these cores can reach over the usual way.
+        print(f"{n:>5} {ours:>10.0f} {physics:>10.0f} {usual:>10.0f} {ours / physics:>13.2f} {ours / usual:>11.2f} {physics / usual:>14.2f}", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     meta = {
         "machine": f"{platform.machine()} {os.cpu_count()} cores, {platform.processor() or 'cpu'}",
