@@ -144,3 +144,32 @@ def test_scene_file_errors_are_located(tmp_path):
         load_scene(bad)
     assert f"{bad}: objects[0].box.position: Field required" in str(info.value)
     assert load_scene(PROGRAMS / "two_boxes.yaml") == load_program(PROGRAMS / "two_boxes.yaml").scene  # a program's scene
+
+
+def test_a_new_description_over_a_new_scene(tmp_path):
+    """Not one of the paper's prompts: other object names, kinds words, a yawed platform, fields on the header line."""
+    scene = Scene.model_validate({"objects": [
+        {"kind": "platform", "name": "shelf", "size": [0.5, 1.0, 0.9], "position": [2.0, 1.0, 0.0]},
+        {"kind": "box", "name": "crate", "size": [0.3, 0.3, 0.3], "position": [2.0, 1.0, 1.05]},
+        {"kind": "platform", "name": "counter", "size": [0.6, 1.2, 0.9], "position": [-2.0, 3.0, 0.0], "yaw": 1.5708},
+        {"kind": "chair", "name": "stool", "position": [0.0, -2.0, 0.0]},
+        {"kind": "strike_target", "name": "dummy", "position": [3.0, -3.0, 0.0]},
+    ]})
+    text = (
+        "**Pick-up Skill (Crate).**\nInitialization: Spawn the humanoid next to the shelf with the crate.\n"
+        "Condition: Provide the crate position.\nTerminate: End when the humanoid stably lifts the crate for several consecutive frames.\n"
+        "**Carry-to Skill.** Condition: Generate and follow a path from the current position toward the counter. "
+        "Terminate: End when the humanoid reaches the neighborhood of the counter.\n"
+        "**Put-down Skill.** Condition: Provide the target placement position on the counter. Terminate: End when the crate is successfully placed.\n"
+        "**Human-Scene Interaction Skill.** Condition: Specify a scheduled interaction sequence, including turning toward the stool, "
+        "sitting down for 3 seconds, and standing up. Terminate: End when the interaction sequence is completed.\n"
+        "**Strike Skill.** Condition: Provide the dummy position, and generate a pushing striking motion with both hands. "
+        "Terminate: End when the dummy is knocked down.\n"
+    )
+    program = plan_offline(text, scene=scene, name="tidy")
+    assert [u.name for u in program.units] == ["pick_up_crate", "carry_crate", "put_down_crate", "sit_on_stool", "strike_dummy"]
+    assert program.units[0].initialization.spawn.near == "shelf"
+    assert program.units[1].condition.target.offset == (-0.8, 0.0) and program.units[1].condition.object == "crate"
+    assert program.units[2].condition.placement == (0.0, 0.0) and program.units[2].terminate.of[0].on == "counter"
+    assert [(t.pose, t.duration) for t in program.units[3].condition.schedule] == [("turn", 1.5), ("sit", 3.0), ("stand", 2.0)]
+    assert program.units[4].condition.style == "push" and program.units[4].terminate.of[0].frames == 10

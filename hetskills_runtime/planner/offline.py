@@ -47,6 +47,7 @@ SKILL_WORDS: dict[str, str] = {
 }
 
 _NUMBER = r"(\d+(?:\.\d+)?)"
+_ORDINAL = "|".join(ORDINALS)
 
 FORMS: dict[str, list[str]] = {
     "initialization": [
@@ -290,10 +291,8 @@ class _Planner:
         m = re.fullmatch(r"provide the (?P<target>.+?) position to the put[- ]down policy", text)
         ordinal = None
         if not m:
-            m = re.fullmatch(r"provide the (?:(?P<ordinal>\w+) )?(?:target )?placement position on (?P<target>.+)", text)
+            m = re.fullmatch(rf"provide the (?:(?P<ordinal>{_ORDINAL}) )?(?:target )?placement position on (?P<target>.+)", text)
             if m and m["ordinal"]:
-                if m["ordinal"] not in ORDINALS:
-                    raise self._no_form(s, "put_down", "the put-down condition")
                 ordinal = ORDINALS[m["ordinal"]]
         if not m:
             raise self._no_form(s, "put_down", "the put-down condition")
@@ -404,9 +403,9 @@ class _Planner:
     def pick_and_place(self, block: Block) -> None:
         s = self._condition(block, "pick_and_place")
         m = re.fullmatch(r"reuse the same pick[- ]up, carry[- ]to,? and put[- ]down procedure for (?P<box>.+?) by providing "
-                         r"(?P<box2>.+?) position, the path from (?P<src>.+?) to (?P<dst>.+?),? and the (?:(?P<ordinal>\w+) )?"
+                         r"(?P<box2>.+?) position, the path from (?P<src>.+?) to (?P<dst>.+?),? and the (?:(?P<ordinal>" + _ORDINAL + r") )?"
                          r"(?:target )?placement position(?: on (?P<on>.+))?", s.plain)
-        if not m or (m["ordinal"] and m["ordinal"] not in ORDINALS):
+        if not m:
             raise self._no_form(s, "pick_and_place", "the pick-and-place condition")
         box = self._label_object(block, "box") or self._resolve(s, m["box"], "box")
         if self._resolve(s, m["box2"], "box") != box:
