@@ -45,3 +45,21 @@ def test_unknown_config_key_and_damaged_checkpoint_are_clear(library, tmp_path):
     trainer = TrackingTrainer(load_train_config(None, {**TINY, "out": str(out)}), library)
     with pytest.raises(RuntimeError, match="checkpoint.pt: cannot resume from this checkpoint"):
         trainer.resume()
+
+
+def test_resume_takes_the_configs_learning_rates(library, tmp_path):
+    """A checkpoint whose policy rate an adaptive schedule drove to its floor resumes at the config's
+    fixed rate (the paper's), unless the config keeps the adaptive schedule."""
+    out = tmp_path / "run"
+    first = TrackingTrainer(load_train_config(None, {**TINY, "out": str(out), "ppo.desired_kl": 0.01}), library)
+    first.train(1)
+    for group in first.policy_opt.param_groups:
+        group["lr"] = 1e-6
+    first.save()
+    fixed = TrackingTrainer(load_train_config(None, {**TINY, "out": str(out), "ppo.policy_lr": 3e-5, "ppo.critic_lr": 2e-4}), library)
+    assert fixed.cfg.ppo.desired_kl is None and fixed.resume()
+    assert [g["lr"] for g in fixed.policy_opt.param_groups] == [3e-5]
+    assert [g["lr"] for g in fixed.critic_opt.param_groups] == [2e-4]
+    adaptive = TrackingTrainer(load_train_config(None, {**TINY, "out": str(out), "ppo.desired_kl": 0.01}), library)
+    assert adaptive.resume()
+    assert [g["lr"] for g in adaptive.policy_opt.param_groups] == [1e-6]  # the schedule owns the policy rate
