@@ -3,7 +3,7 @@
 # frame; each later one starts from the previous unit's final state (its clip is moved to
 # the character's position and heading) and ends when its clip has played to the end.
 name: demo_tracking
-description: Walk, wave with both hands, then bow; motion tracking of three starter-library clips.
+description: A humanoid walks, waves with both hands, then bows, tracking three clips of the starter library.
 units:
   - name: walk
     skill: tracking

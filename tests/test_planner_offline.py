@@ -13,6 +13,7 @@ from hetskills_runtime.sim.scene import Box, Platform, Scene
 
 PROGRAMS = Path(__file__).resolve().parents[1] / "programs"
 PAPER_PROMPTS = ["long_horizon", "two_boxes", "sit_strike_celebrate", "punch_kick_cartwheel"]
+SHIPPED_PROMPTS = PAPER_PROMPTS + ["demo_tracking"]  # the demo: a prompt that plans to a program that runs today
 
 TWO_TABLES = Scene(objects=[
     Platform(name="table1", size=(0.6, 0.8, 0.5), position=(1.0, 0.0, 0.0)),
@@ -27,8 +28,8 @@ def _scene(name: str):
     return load_scene(path) if path.is_file() else None
 
 
-@pytest.mark.parametrize("name", PAPER_PROMPTS)
-def test_paper_prompt_plans_to_the_hand_written_program(name):
+@pytest.mark.parametrize("name", SHIPPED_PROMPTS)
+def test_shipped_prompt_plans_to_the_hand_written_program(name):
     planned = plan_offline_file(PROGRAMS / "prompts" / f"{name}.md", scene=_scene(name))
     written = load_program(PROGRAMS / f"{name}.yaml")
     assert planned == written, f"planned:\n{dump_program(planned)}\nwritten:\n{dump_program(written)}"

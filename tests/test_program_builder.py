@@ -113,7 +113,7 @@ def punch_kick_cartwheel() -> Program:
 
 
 def demo_tracking() -> Program:
-    b = ProgramBuilder("demo_tracking", description="Walk, wave with both hands, then bow; motion tracking of three starter-library clips.")
+    b = ProgramBuilder("demo_tracking", description="A humanoid walks, waves with both hands, then bows, tracking three clips of the starter library.")
     b.tracking("bn1_walk_normal_001", name="walk", init=spawn(pose=clip_frame("bn1_walk_normal_001", 0.0)), until=schedule_complete())
     for name, clip in (("wave", "bn2_wave-both-hands_normal_001"), ("bow", "bn1_bow_normal_001")):
         b.tracking(clip, name=name, init=from_previous(memory="keep"), until=schedule_complete())

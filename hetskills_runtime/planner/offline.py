@@ -54,7 +54,8 @@ FORMS: dict[str, list[str]] = {
         "Spawn the humanoid at the scene origin.",
         "Spawn the humanoid next to <object> [with <box>].",
         "Use the final <skill> state as the initial state.",
-        "Start from the final state of the <skill> skill[, with <box> on <platform>].",
+        "Start from the final state of the <skill> skill (or the <unit> unit)[, with <box> on <platform>][, keeping its memory].",
+        'Spawn the humanoid in the first frame (or the frame at <N> seconds) of the clip "<clip id>".',
     ],
     "terminate": [
         "End after <N> seconds.",
@@ -173,18 +174,25 @@ class _Planner:
             if m["box"]:
                 self._check_rests(s, self._resolve(s, m["box"], "box"), near)
             return {"spawn": {"near": near}}
-        m = re.fullmatch(r"(?:use|start from) the final (?P<skill>.+?) state(?: as the initial state)?", text) or re.fullmatch(
-            r"(?:use|start from) the final state of (?P<skill>.+?)(?:, with (?P<box>.+?) on (?P<on>.+))?", text
+        m = re.fullmatch(rf'spawn the humanoid (?:in|at) the (?:first frame|frame at {_NUMBER} seconds?) of the clip "q"', text)
+        if m:
+            return {"spawn": {"pose": {"clip": s.quoted[0], "time": float(m[1]) if m[1] else 0.0}}}
+        keep = r"(?:,? keeping (?:its|the skill's|the) memory)?"
+        m = re.fullmatch(rf"(?:use|start from) the final (?P<skill>.+?) state(?: as the initial state)?{keep}", text) or re.fullmatch(
+            rf"(?:use|start from) the final state of (?P<skill>.+?)(?:, with (?P<box>.+?) on (?P<on>.+?))?{keep}", text
         )
         if m:
             if not self.units:
                 raise _Unmapped(s, f"{s.text!r}: the first unit has no previous state to start from; spawn the humanoid instead")
+            previous = self.units[-1]
+            named_unit = re.sub(r"\s+(?:unit|skill)$", "", re.sub(r"^the\s+", "", m["skill"])).replace(" ", "_") == previous.name
             named = skill_of(m["skill"])
-            previous = self.units[-1].skill
-            if named is not None and named != previous and not (named == "pick_and_place" and previous == "put_down"):
-                raise _Unmapped(s, f"{s.text!r}: the previous unit is {self.units[-1].name!r} ({previous}), not a {named} unit")
+            if not named_unit and named is not None and named != previous.skill and not (named == "pick_and_place" and previous.skill == "put_down"):
+                raise _Unmapped(s, f"{s.text!r}: the previous unit is {previous.name!r} ({previous.skill}), not a {named} unit")
             if m.groupdict().get("box"):
                 self._check_rests(s, self._resolve(s, m["box"], "box"), self._resolve(s, m["on"], "platform"))
+            if "keeping" in text:
+                return {"from_previous": True, "memory": "keep"}
             return None  # units after the first start from the previous unit's final state by default
         raise self._no_form(s, "initialization", "the initialization")
 
