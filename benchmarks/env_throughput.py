@@ -2,8 +2,10 @@
 
   ours      TrackingTask.step: mujoco.rollout physics + observations + reward + resets
   physics   bare mujoco.rollout of the same model and substeps on all cores, no observation work
-  usual     one MjData per environment, a Python loop of mj_step per substep and environment,
-            per-environment numpy observations (how a gymnasium MujocoEnv under SyncVectorEnv runs)
+  usual     the usual way: gymnasium's SyncVectorEnv over one gymnasium MujocoEnv per humanoid
+            (do_simulation, numpy observations and a five-term numpy reward per environment)
+  loop      the usual way without gymnasium and reward: a Python loop of mj_step per substep and
+            environment, numpy observations (an upper bound of what the usual way can reach)
 
 Both baselines replay states and controls recorded from ours (the humanoid tracking clips under
 PD control, resets included), so all three simulate the same contacts: a humanoid lying on the
@@ -21,12 +23,16 @@ import argparse
 import json
 import os
 import platform
+import tempfile
 import time
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import torch
+from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+from gymnasium.spaces import Box
+from gymnasium.vector import SyncVectorEnv
 from mujoco import rollout
 
 from hetskills_runtime.motion.build import default_library_dir
@@ -86,26 +92,101 @@ def bench_physics(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]], se
     return n / _timed(step, seconds)
 
 
+class _Replay:
+    """The recorded step the sub-environments replay next (shared by all of them)."""
+
+    def __init__(self, work: list[tuple[np.ndarray, np.ndarray]]):
+        self.work, self.index = work, 0
+
+    @property
+    def step(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.work[self.index % len(self.work)]
+
+
+class UsualTrackingEnv(MujocoEnv):
+    """The usual way: a gymnasium ``MujocoEnv`` per humanoid, numpy observations and reward.
+
+    Each ``step`` starts from the recorded state of its environment (so it simulates the same
+    contacts as ours), runs gymnasium's ``do_simulation`` (``mj_step`` with ``nstep=frame_skip``
+    and ``mj_rnePostConstraint``), then computes a heading-frame observation and a five-term
+    tracking-style reward in numpy."""
+
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"], "render_fps": 30}
+
+    def __init__(self, xml_path: str, model: SimModel, replay: _Replay, env: int):
+        bodies = model.body_ids
+        obs_dim = 3 * len(bodies) + 6 * len(bodies) + 6 * len(bodies) + model.mj.nv + 1
+        super().__init__(xml_path, model.config.substeps, Box(-np.inf, np.inf, (obs_dim,), np.float64))
+        self.bodies, self.replay, self.env, self.spec = bodies, replay, env, model.state_spec
+        self.ref_pos = self.ref_quat = None
+
+    def step(self, action):
+        states, _ = self.replay.step
+        # The reward's reference pose: the bodies as the last step left them (a stand-in for a
+        # reference clip's frame; what counts here is the work, not the value).
+        self.ref_pos = self.data.xpos[self.bodies].copy()
+        self.ref_quat = self.data.xquat[self.bodies].copy()
+        mujoco.mj_setState(self.model, self.data, states[self.env], self.spec)
+        self.do_simulation(action, self.frame_skip)
+        return self._get_obs(), self._reward(), False, False, {}
+
+    def _get_obs(self) -> np.ndarray:
+        d, b = self.data, self.bodies
+        root = d.xpos[b[0]]
+        yaw = np.arctan2(d.xmat[b[0]].reshape(3, 3)[1, 0], d.xmat[b[0]].reshape(3, 3)[0, 0])
+        c, s = np.cos(-yaw), np.sin(-yaw)
+        heading = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        rel = (d.xpos[b] - root) @ heading.T
+        rot = np.einsum("ij,bjk->bik", heading, d.xmat[b].reshape(-1, 3, 3))[:, :, :2].reshape(len(b), -1)
+        vel = d.cvel[b] @ np.block([[heading, np.zeros((3, 3))], [np.zeros((3, 3)), heading]]).T
+        return np.concatenate([rel.ravel(), rot.ravel(), vel.ravel(), d.qvel, [root[2]]])
+
+    def _reward(self) -> float:
+        d, b = self.data, self.bodies
+        pos = np.exp(-100 * np.mean(np.sum((d.xpos[b] - self.ref_pos) ** 2, -1)))
+        dot = np.abs(np.sum(d.xquat[b] * self.ref_quat, -1)).clip(0, 1)
+        rot = np.exp(-5 * np.mean(2 * np.arccos(dot)))
+        joint_vel = np.exp(-0.5 * np.mean(d.qvel[6:] ** 2))
+        body_w = np.exp(-0.1 * np.mean(np.sum(d.cvel[b, :3] ** 2, -1)))
+        height = np.exp(-100 * (d.xpos[b[0], 2] - self.ref_pos[0, 2]) ** 2)
+        return float(0.5 * pos + 0.3 * rot + 0.1 * joint_vel + 0.1 * body_w + 0.2 * height)
+
+    def reset_model(self) -> np.ndarray:
+        self.set_state(self.init_qpos, self.init_qvel)
+        return self._get_obs()
+
+
 def bench_usual(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]], seconds: float) -> float:
-    """One MjData per environment, a Python loop of mj_step, per-environment numpy observations;
-    each step starts from the recorded state, with the recorded controls."""
+    """gymnasium's SyncVectorEnv over one UsualTrackingEnv per environment, the recorded controls."""
+    n = work[0][0].shape[0]
+    replay = _Replay(work)
+    with tempfile.TemporaryDirectory() as folder:
+        xml = Path(folder) / "humanoid.xml"
+        xml.write_text(model.xml)
+        envs = SyncVectorEnv([lambda e=e: UsualTrackingEnv(str(xml), model, replay, e) for e in range(n)])
+        envs.reset(seed=0)
+    nu = model.mj.nu
+
+    def step() -> None:
+        _, ctrl = replay.step
+        envs.step(ctrl[:, 0, :nu])
+        replay.index += 1
+
+    per = _timed(step, seconds)
+    envs.close()
+    return n / per
+
+
+def bench_loop(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]], seconds: float) -> float:
+    """A bare Python loop: one MjData per environment, mj_step per substep, numpy observations, no reward."""
     m = model.mj
     n = work[0][0].shape[0]
     datas = [mujoco.MjData(m) for _ in range(n)]
-    bodies = model.body_ids
+    env = UsualTrackingEnv.__new__(UsualTrackingEnv)  # only for its _get_obs
+    env.bodies = model.body_ids
     substeps = model.config.substeps
     spec = model.state_spec
     i = 0
-
-    def observe(d: mujoco.MjData) -> np.ndarray:
-        root = d.xpos[bodies[0]]
-        yaw = np.arctan2(d.xmat[bodies[0]].reshape(3, 3)[1, 0], d.xmat[bodies[0]].reshape(3, 3)[0, 0])
-        c, s = np.cos(-yaw), np.sin(-yaw)
-        heading = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-        rel = (d.xpos[bodies] - root) @ heading.T
-        rot = np.einsum("ij,bjk->bik", heading, d.xmat[bodies].reshape(-1, 3, 3))[:, :, :2].reshape(len(bodies), -1)
-        vel = d.cvel[bodies] @ np.block([[heading, np.zeros((3, 3))], [np.zeros((3, 3)), heading]]).T
-        return np.concatenate([rel.ravel(), rot.ravel(), vel.ravel(), d.qvel, [root[2]]])
 
     def step() -> None:
         nonlocal i
@@ -117,7 +198,8 @@ def bench_usual(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]], seco
             d.ctrl[:] = ctrl[e, 0, : m.nu]
             for _ in range(substeps):
                 mujoco.mj_step(m, d)
-            obs.append(observe(d))
+            env.data = d
+            obs.append(env._get_obs())
         np.stack(obs)
 
     return n / _timed(step, seconds)
@@ -144,15 +226,18 @@ def main() -> None:
     library = MotionLibrary(args.library)
     model = SimModel()
     rows = []
-    print(f"{'N':>5} {'ours':>10} {'physics':>10} {'usual':>10} {'ours/physics':>13} {'ours/usual':>11} {'physics/usual':>14}   (control steps/s)")
+    print(f"{'N':>5} {'ours':>8} {'physics':>8} {'usual':>8} {'loop':>8} {'ours/physics':>13} {'ours/usual':>11} {'physics/usual':>14}"
+          "   (control steps/s)")
     for n in args.sizes:
         ours, work = bench_ours(library, n, args.seconds)
         physics = bench_physics(model, work, args.seconds)
         usual = bench_usual(model, work, args.seconds)
-        rows.append({"num_envs": n, "ours": ours, "physics": physics, "usual": usual, "ours_over_physics": ours / physics,
+        loop = bench_loop(model, work, args.seconds)
+        rows.append({"num_envs": n, "ours": ours, "physics": physics, "usual": usual, "loop": loop, "ours_over_physics": ours / physics,
                      "ours_over_usual": ours / usual, "physics_over_usual": physics / usual})
         # physics/usual is the most any environment on these cores can reach over the usual way.
-        print(f"{n:>5} {ours:>10.0f} {physics:>10.0f} {usual:>10.0f} {ours / physics:>13.2f} {ours / usual:>11.2f} {physics / usual:>14.2f}", flush=True)
+        print(f"{n:>5} {ours:>8.0f} {physics:>8.0f} {usual:>8.0f} {loop:>8.0f} {ours / physics:>13.2f} {ours / usual:>11.2f} "
+              f"{physics / usual:>14.2f}", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     meta = {
         "machine": f"{platform.machine()} {os.cpu_count()} cores, {platform.processor() or 'cpu'}",
