@@ -261,6 +261,7 @@ def eval_tracking(
     num_envs: int = typer.Option(32, "--num-envs", min=1, help="clips tracked in parallel"),
     json_out: Optional[Path] = typer.Option(None, "--json", help="write the full result (every clip) as JSON here"),
     worst: int = typer.Option(20, "--worst", min=0, help="clips shown in the table, worst first"),
+    record: bool = typer.Option(False, "--record", help="store the summary in the evaluated tracking manifest (metrics.<split>_<steps>step)"),
 ) -> None:
     """Track every clip of a split from its first frame (deterministic): success rate (mean body
     error never above 0.5 m) and MPJPE."""
@@ -273,6 +274,8 @@ def eval_tracking(
         fail(f"--split must be train or test, got '{split}'")
     if steps not in (1, 2):
         fail(f"--steps must be 1 or 2, got {steps}")
+    if record and checkpoint is not None:
+        fail("--record stores the metrics in a skill folder's tracking manifest; it does not apply to --checkpoint")
     policy, source = _tracking_policy(skills, checkpoint)
     try:
         lib = MotionLibrary(_library_dir(library), split=split)
@@ -293,6 +296,18 @@ def eval_tracking(
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps({"source": source, "library": str(lib.folder), **result.to_dict()}, indent=1))
         console.print(f"wrote {json_out}")
+    if record:
+        import datetime
+        import platform
+
+        from skill_library.checkpoints import record_metrics
+
+        summary = {k: v for k, v in result.to_dict().items() if k not in ("clips", "extra")}
+        ok = sum(c.success for c in result.clips)
+        summary.update(successes=ok, clips=len(result.clips), library=str(lib.folder),
+                       machine=f"{platform.machine()} x{os.cpu_count()}", evaluated=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
+        record_metrics(Path(source) / "tracking", f"{split}_{steps}step", summary)
+        console.print(f"recorded metrics.{split}_{steps}step in {Path(source) / 'tracking.json'}", highlight=False)
 
 
 @app.command("track")

@@ -181,6 +181,16 @@ def read_manifest(path: Path | str) -> dict[str, Any]:
     return manifest
 
 
+def record_metrics(path: Path | str, key: str, metrics: Mapping[str, Any]) -> dict[str, Any]:
+    """Set ``manifest["metrics"][key] = metrics`` in ``<path>.json`` (atomically); the weights
+    and their hashes are untouched. Returns the updated manifest."""
+    _, manifest_path = checkpoint_paths(path)
+    manifest = read_manifest(path)
+    manifest.setdefault("metrics", {})[key] = dict(metrics)
+    _atomic_write(manifest_path, (json.dumps(manifest, indent=2, default=_json_default) + "\n").encode())
+    return manifest
+
+
 def _few(keys: list[str], n: int = 5) -> str:
     shown = ", ".join(keys[:n])
     return shown + (f", ... ({len(keys)} in all)" if len(keys) > n else "")

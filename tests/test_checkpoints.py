@@ -151,3 +151,27 @@ def test_strict_keys(tmp_path):
         load_module(tmp_path / "enc", bigger)
     with pytest.raises(CheckpointError, match="decoder_fingerprint"):
         save_module(tmp_path / "s", encoder, {"name": "s", "kind": "skill", "config": {}})
+
+
+def test_recorded_metrics_leave_the_weights_loadable(exported):
+    from skill_library.checkpoints import read_manifest, record_metrics
+
+    root, encoder, _ = exported
+    before = (root / "tracking.safetensors").read_bytes()
+    record_metrics(root / "tracking", "test_2step", {"success_rate": 0.25, "mpjpe_mm": 812.5})
+    record_metrics(root / "tracking", "train_2step", {"success_rate": 0.5})
+    manifest = read_manifest(root / "tracking")
+    assert manifest["metrics"] == {"x": 1.0, "test_2step": {"success_rate": 0.25, "mpjpe_mm": 812.5}, "train_2step": {"success_rate": 0.5}}
+    assert (root / "tracking.safetensors").read_bytes() == before
+    loaded, _ = load_skill("tracking", root)
+    for a, b in zip(encoder.state_dict().values(), loaded.state_dict().values()):
+        assert torch.equal(a, b)
+
+
+def test_eval_record_needs_a_skill_folder(tmp_path):
+    from typer.testing import CliRunner
+
+    from hetskills_runtime.cli import app
+
+    result = CliRunner().invoke(app, ["eval", "tracking", "--record", "--checkpoint", str(tmp_path / "checkpoint.pt")])
+    assert result.exit_code == 2 and "--record stores the metrics in a skill folder's tracking manifest" in result.output
