@@ -300,3 +300,10 @@ def test_untrained_skills_are_warnings_without_require_runnable():
         result = plan_with_llm(PROMPT, config=config(server))
     assert result.rounds == 1 and len(server.requests) == 1
     assert sorted(w.split("'")[1] for w in result.warnings) == ["carry_to", "path_follow", "pick_up", "put_down"]
+
+
+def test_system_prompt_lists_the_library_clips_when_tracking_runs_here():
+    text = build_system_prompt(None)
+    assert "# Motion library (clip ids for tracking units" in text
+    for unit in DEMO_TRACKING.units:
+        assert f"- {unit.condition.clip}: 2.0 s" in text

@@ -559,9 +559,24 @@ def _scene_lines(scene: Scene) -> list[str]:
     return lines
 
 
-def build_system_prompt(scene: Scene | None = None, *, skills_root: Path | None = None, runnable_only: bool = False) -> str:
+def _clip_lines(library_dir: Path | None) -> list[str]:
+    """The library's clips, one line each (id, duration), for tracking units; nothing without a library."""
+    from ..motion.build import default_library_dir
+    from ..motion.library import Manifest
+
+    try:
+        clips = Manifest.read(library_dir or default_library_dir()).clips
+    except (FileNotFoundError, ValueError):
+        return []
+    lines = ["", "# Motion library (clip ids for tracking units; initialization.spawn.pose may name a clip frame)"]
+    return lines + [f"- {c.id}: {c.duration:.1f} s" for c in clips]
+
+
+def build_system_prompt(scene: Scene | None = None, *, skills_root: Path | None = None, runnable_only: bool = False,
+                        library_dir: Path | None = None) -> str:
     """The instructions for the model: the language, the skills (trained ones marked), the terminate
-    predicates, the scene and the program JSON Schema. ``runnable_only``: ask for trained skills only."""
+    predicates, the motion library's clip ids (when tracking runs here), the scene and the program JSON
+    Schema. ``runnable_only``: ask for trained skills only."""
     from skill_library.registry import DECODER_NAME, available
 
     trained = set(available(skills_root))
@@ -611,6 +626,8 @@ def build_system_prompt(scene: Scene | None = None, *, skills_root: Path | None 
     nested = _describe_defs(named, all_defs, described)
     if nested:
         out += ["", "# Types used above", *nested]
+    if "tracking" in trained and runs_here:
+        out += _clip_lines(library_dir)
     out += ["", "# Scene"]
     if scene is not None:
         out.append("The scene is fixed: the program's `scene` will be replaced by this one, so refer to these objects "
