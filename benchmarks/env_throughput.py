@@ -23,6 +23,7 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -54,22 +55,23 @@ def _timed(step, min_seconds: float, min_iters: int = 3) -> float:
     return (time.perf_counter() - start) / iters
 
 
-def bench_ours(library: MotionLibrary, n: int, seconds: float) -> tuple[float, list[tuple[np.ndarray, np.ndarray]]]:
-    """Steps/s of the tracking task (PD targets: the next reference frame), and the work it did:
+def make_ours(library: MotionLibrary, n: int):
+    """The tracking task's step (PD targets: the next reference frame), and the work it does:
     (states before, controls) of some of its steps, which the baselines replay."""
     task = TrackingTask(library, TrackingConfig(num_envs=n, seed=0))
     task.reset()
-    per = _timed(lambda: task.step(task.reference(1).hinge_pos), seconds)
+    step = lambda: task.step(task.reference(1).hinge_pos)  # noqa: E731
+    for _ in range(5):
+        step()
     work = []
     for _ in range(WORKLOAD_STEPS):
         before = task.sim.states.copy()
-        task.step(task.reference(1).hinge_pos)
+        step()
         work.append((before, task.sim.controls.copy()))
-    task.close()
-    return n / per, work
+    return step, work, task.close
 
 
-def bench_physics(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]], seconds: float) -> float:
+def make_physics(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]]):
     """Bare mujoco.rollout of the same states and controls, all cores, nothing else."""
     m = model.mj
     n = work[0][0].shape[0]
@@ -89,7 +91,7 @@ def bench_physics(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]], se
         rollout.rollout(models, datas, states, ctrl, control_spec=spec, nstep=substeps, state=out_state, sensordata=out_sensor,
                         persistent_pool=True, skip_checks=True)
 
-    return n / _timed(step, seconds)
+    return step
 
 
 class _Replay:
@@ -156,7 +158,7 @@ class UsualTrackingEnv(MujocoEnv):
         return self._get_obs()
 
 
-def bench_usual(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]], seconds: float) -> float:
+def make_usual(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]]):
     """gymnasium's SyncVectorEnv over one UsualTrackingEnv per environment, the recorded controls."""
     n = work[0][0].shape[0]
     replay = _Replay(work)
@@ -172,12 +174,10 @@ def bench_usual(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]], seco
         envs.step(ctrl[:, 0, :nu])
         replay.index += 1
 
-    per = _timed(step, seconds)
-    envs.close()
-    return n / per
+    return step, envs.close
 
 
-def bench_loop(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]], seconds: float) -> float:
+def make_loop(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]]):
     """A bare Python loop: one MjData per environment, mj_step per substep, numpy observations, no reward."""
     m = model.mj
     n = work[0][0].shape[0]
@@ -202,7 +202,7 @@ def bench_loop(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]], secon
             obs.append(env._get_obs())
         np.stack(obs)
 
-    return n / _timed(step, seconds)
+    return step
 
 
 def _control_spec(m: mujoco.MjModel):
@@ -216,7 +216,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--library", type=Path, default=default_library_dir())
     parser.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 64, 256])
-    parser.add_argument("--seconds", type=float, default=5.0, help="minimum timing window per measurement")
+    parser.add_argument("--seconds", type=float, default=6.0, help="timing per variant and size, split over the rounds")
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds (medians are reported)")
     parser.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (0: torch's default); the simulator has its own pool")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "env_throughput.json")
     args = parser.parse_args()
@@ -227,17 +228,26 @@ def main() -> None:
     model = SimModel()
     rows = []
     print(f"{'N':>5} {'ours':>8} {'physics':>8} {'usual':>8} {'loop':>8} {'ours/physics':>13} {'ours/usual':>11} {'physics/usual':>14}"
-          "   (control steps/s)")
+          f"   (control steps/s; medians of {args.rounds} interleaved rounds)")
     for n in args.sizes:
-        ours, work = bench_ours(library, n, args.seconds)
-        physics = bench_physics(model, work, args.seconds)
-        usual = bench_usual(model, work, args.seconds)
-        loop = bench_loop(model, work, args.seconds)
-        rows.append({"num_envs": n, "ours": ours, "physics": physics, "usual": usual, "loop": loop, "ours_over_physics": ours / physics,
-                     "ours_over_usual": ours / usual, "physics_over_usual": physics / usual})
+        ours, work, close_ours = make_ours(library, n)
+        usual, close_usual = make_usual(model, work)
+        steppers = {"ours": ours, "physics": make_physics(model, work), "usual": usual, "loop": make_loop(model, work)}
+        # Interleaved rounds: the machine's speed drifts (a shared VM), and each ratio compares
+        # measurements taken seconds apart.
+        rates: dict[str, list[float]] = {k: [] for k in steppers}
+        for _ in range(args.rounds):
+            for name, step in steppers.items():
+                rates[name].append(n / _timed(step, args.seconds / args.rounds))
+        close_ours()
+        close_usual()
+        ratio = {f"{a}_over_{b}": statistics.median(x / y for x, y in zip(rates[a], rates[b]))
+                 for a, b in (("ours", "physics"), ("ours", "usual"), ("physics", "usual"))}
+        row = {"num_envs": n, **{k: statistics.median(v) for k, v in rates.items()}, **ratio, "rounds": {k: v for k, v in rates.items()}}
+        rows.append(row)
         # physics/usual is the most any environment on these cores can reach over the usual way.
-        print(f"{n:>5} {ours:>8.0f} {physics:>8.0f} {usual:>8.0f} {loop:>8.0f} {ours / physics:>13.2f} {ours / usual:>11.2f} "
-              f"{physics / usual:>14.2f}", flush=True)
+        print(f"{n:>5} {row['ours']:>8.0f} {row['physics']:>8.0f} {row['usual']:>8.0f} {row['loop']:>8.0f} {ratio['ours_over_physics']:>13.2f} "
+              f"{ratio['ours_over_usual']:>11.2f} {ratio['physics_over_usual']:>14.2f}", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     meta = {
         "machine": f"{platform.machine()} {os.cpu_count()} cores, {platform.processor() or 'cpu'}",
@@ -247,6 +257,7 @@ def main() -> None:
         "physics_hz": model.config.physics_hz,
         "substeps": model.config.substeps,
         "seconds_per_point": args.seconds,
+        "rounds": args.rounds,
     }
     args.out.write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
     print(f"wrote {args.out}")

@@ -102,9 +102,16 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"manifest value of type {type(obj).__name__} is not JSON serialisable: {obj!r}")
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _atomic_write(target: Path, data: bytes) -> None:
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would hide shared checkpoints from other users
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
