@@ -105,6 +105,18 @@ class _Replay:
         return self.work[self.index % len(self.work)]
 
 
+def usual_observation(d: mujoco.MjData, bodies: np.ndarray) -> np.ndarray:
+    """Per-environment numpy observation: heading-frame body positions, rotations (6D) and velocities, qvel, root height."""
+    root = d.xpos[bodies[0]]
+    yaw = np.arctan2(d.xmat[bodies[0]].reshape(3, 3)[1, 0], d.xmat[bodies[0]].reshape(3, 3)[0, 0])
+    c, s = np.cos(-yaw), np.sin(-yaw)
+    heading = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    rel = (d.xpos[bodies] - root) @ heading.T
+    rot = np.einsum("ij,bjk->bik", heading, d.xmat[bodies].reshape(-1, 3, 3))[:, :, :2].reshape(len(bodies), -1)
+    vel = d.cvel[bodies] @ np.block([[heading, np.zeros((3, 3))], [np.zeros((3, 3)), heading]]).T
+    return np.concatenate([rel.ravel(), rot.ravel(), vel.ravel(), d.qvel, [root[2]]])
+
+
 class UsualTrackingEnv(MujocoEnv):
     """The usual way: a gymnasium ``MujocoEnv`` per humanoid, numpy observations and reward.
 
@@ -133,15 +145,7 @@ class UsualTrackingEnv(MujocoEnv):
         return self._get_obs(), self._reward(), False, False, {}
 
     def _get_obs(self) -> np.ndarray:
-        d, b = self.data, self.bodies
-        root = d.xpos[b[0]]
-        yaw = np.arctan2(d.xmat[b[0]].reshape(3, 3)[1, 0], d.xmat[b[0]].reshape(3, 3)[0, 0])
-        c, s = np.cos(-yaw), np.sin(-yaw)
-        heading = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-        rel = (d.xpos[b] - root) @ heading.T
-        rot = np.einsum("ij,bjk->bik", heading, d.xmat[b].reshape(-1, 3, 3))[:, :, :2].reshape(len(b), -1)
-        vel = d.cvel[b] @ np.block([[heading, np.zeros((3, 3))], [np.zeros((3, 3)), heading]]).T
-        return np.concatenate([rel.ravel(), rot.ravel(), vel.ravel(), d.qvel, [root[2]]])
+        return usual_observation(self.data, self.bodies)
 
     def _reward(self) -> float:
         d, b = self.data, self.bodies
@@ -182,8 +186,7 @@ def make_loop(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]]):
     m = model.mj
     n = work[0][0].shape[0]
     datas = [mujoco.MjData(m) for _ in range(n)]
-    env = UsualTrackingEnv.__new__(UsualTrackingEnv)  # only for its _get_obs
-    env.bodies = model.body_ids
+    bodies = model.body_ids
     substeps = model.config.substeps
     spec = model.state_spec
     i = 0
@@ -198,8 +201,7 @@ def make_loop(model: SimModel, work: list[tuple[np.ndarray, np.ndarray]]):
             d.ctrl[:] = ctrl[e, 0, : m.nu]
             for _ in range(substeps):
                 mujoco.mj_step(m, d)
-            env.data = d
-            obs.append(env._get_obs())
+            obs.append(usual_observation(d, bodies))
         np.stack(obs)
 
     return step

@@ -1,7 +1,5 @@
 """Compiling and executing programs (tracking units) with freshly initialised skills."""
 
-import textwrap
-
 import numpy as np
 import pytest
 

@@ -174,3 +174,13 @@ def test_a_new_description_over_a_new_scene(tmp_path):
     assert program.units[2].condition.placement == (0.0, 0.0) and program.units[2].terminate.of[0].on == "counter"
     assert [(t.pose, t.duration) for t in program.units[3].condition.schedule] == [("turn", 1.5), ("sit", 3.0), ("stand", 2.0)]
     assert program.units[4].condition.style == "push" and program.units[4].terminate.of[0].frames == 10
+
+
+def test_every_skill_reads_its_initialization():
+    """An Initialization sentence is never skipped: a put-down that names the wrong previous skill is refused."""
+    scene = Scene(objects=[*TWO_TABLES.objects])
+    text = ("**Pick-up Skill (Box 1).**\nCondition: Provide the box position.\nTerminate: End when the humanoid stably lifts the first box.\n"
+            "**Put-down Skill.**\nInitialization: Start from the final state of the strike skill.\n"
+            "Condition: Provide the target placement position on the second table.\nTerminate: End when the box is successfully placed.\n")
+    assert "task.md:5: 'Start from the final state of the strike skill.': the previous unit is 'pick_up_box1' (pick_up), not a strike unit" \
+        in _error(text, scene)

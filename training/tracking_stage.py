@@ -19,7 +19,6 @@ import json
 import os
 import platform
 import time
-from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -91,10 +90,7 @@ class TrackingTrainConfig:
     device: str = "cpu"
     # Intra-op threads of torch; the simulator has its own thread pool, and on a small CPU two
     # torch threads competing with it made PPO updates ~10x slower than one (measured, 2 cores).
-    torch_threads: int = 1  # while collecting (the physics threads use the cores); 0 = torch's default
-    # During the PPO update, when the physics is idle. More than 1 measured slower on the 2-core CPU: torch's
-    # spinning worker threads then slow the next collection's physics threads.
-    update_threads: int = 1
+    torch_threads: int = 1  # 0 = torch's default
     critic_hidden: list[int] = field(default_factory=lambda: [512, 256])
     decoder: DecoderConfig = field(default_factory=DecoderConfig)
     encoder: TrackingEncoderConfig = field(default_factory=TrackingEncoderConfig)
@@ -120,16 +116,6 @@ def init_distributed() -> None:
     """Under torchrun (WORLD_SIZE set): join the process group (nccl on GPU, gloo otherwise)."""
     if int(os.environ.get("WORLD_SIZE", "1")) > 1 and not dist.is_initialized():
         dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
-
-
-@contextmanager
-def _torch_threads(count: int):
-    previous = torch.get_num_threads()
-    torch.set_num_threads(count)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(previous)
 
 
 class TrackingTrainer:
@@ -333,8 +319,7 @@ class TrackingTrainer:
             start = time.time()
             self.collect()
             collect_s = time.time() - start
-            with _torch_threads(self.cfg.update_threads):
-                update = ppo_update(self.policy_ddp, self.critic_ddp, self.policy_opt, self.critic_opt, self.storage, self.cfg.ppo, self.generator)
+            update = ppo_update(self.policy_ddp, self.critic_ddp, self.policy_opt, self.critic_opt, self.storage, self.cfg.ppo, self.generator)
             # Normalizer statistics move only between iterations: with a 0.055 rad action std,
             # a shift during collection would make the stored log-probabilities stale.
             with torch.no_grad():

@@ -141,7 +141,7 @@ class _Planner:
         forms = "; ".join(FORMS[forms_of])
         return _Unmapped(s, f"cannot map {what} {s.text!r}; it maps: {forms}")
 
-    def _front(self, s: Sentence, name: str) -> Union[str, dict]:
+    def _front(self, name: str) -> Union[str, dict]:
         offset = self.refs.front_offset(name)
         return name if offset is None else {"object": name, "offset": list(offset)}
 
@@ -222,7 +222,7 @@ class _Planner:
             return self._with_timeout(skill, {"kind": "reached", "target": target, "radius": NEIGHBORHOOD_RADIUS, "frames": REACHED_FRAMES})
         m = re.fullmatch(r"end when the humanoid reaches the (?:target )?(?:location|spot|position) in front of (?P<obj>.+)", text)
         if m:
-            target = self._front(s, self._resolve(s, m["obj"]))
+            target = self._front(self._resolve(s, m["obj"]))
             return self._with_timeout(skill, {"kind": "reached", "target": target, "frames": REACHED_FRAMES})
         m = re.fullmatch(r"end when (?P<box>.+?) is successfully placed(?: on (?P<on>.+?))?(?: for several consecutive frames)?", text)
         if m:
@@ -290,7 +290,7 @@ class _Planner:
             raise _Unmapped(s, f"{s.text!r}: no box is held (no pick-up before) and none is named")
         target = self._resolve(s, m["target"])
         init = self.initialization(block, "carry_to")
-        condition = {"object": box, "target": self._front(s, target), "max_speed": CARRY_SPEED}
+        condition = {"object": box, "target": self._front(target), "max_speed": CARRY_SPEED}
         self._add("carry_to", f"carry_{box}", self._unit(init, condition, self.terminate(block, "carry_to"), "carry_to"))
 
     def put_down(self, block: Block) -> None:
@@ -308,7 +308,7 @@ class _Planner:
         box = self._label_object(block, "box") or self.held
         if box is None:
             raise _Unmapped(s, f"{s.text!r}: no box is held (no pick-up before)")
-        self._put_down_unit(block, box, platform, ordinal)
+        self._put_down_unit(block, box, platform, ordinal, self.initialization(block, "put_down"))
 
     def _put_down_unit(self, block: Block, box: str, platform: str, ordinal: Optional[int], init: Optional[dict] = None) -> None:
         condition = {"object": box, "target": platform}
@@ -324,7 +324,7 @@ class _Planner:
         if not m:
             raise self._no_form(s, "path_follow", "the path-follow condition")
         name = self._resolve(s, m["front"] or m["target"])
-        condition: dict[str, Any] = {"target": self._front(s, name)}
+        condition: dict[str, Any] = {"target": self._front(name)}
         if m["shape"]:
             condition["shape"] = m["shape"].strip()
         condition["max_speed"] = WALK_SPEED
@@ -426,7 +426,7 @@ class _Planner:
         lifted = {"kind": "lifted", "object": box, "frames": SEVERAL_FRAMES}
         self._add("pick_up", f"pick_up_{box}", self._unit(init, {"object": box}, self._with_timeout("pick_up", lifted), "pick_up"))
         reached = {"kind": "reached", "target": platform, "radius": NEIGHBORHOOD_RADIUS, "frames": REACHED_FRAMES}
-        carry = {"object": box, "target": self._front(s, platform), "max_speed": CARRY_SPEED}
+        carry = {"object": box, "target": self._front(platform), "max_speed": CARRY_SPEED}
         self._add("carry_to", f"carry_{box}", self._unit(None, carry, self._with_timeout("carry_to", reached), "carry_to"))
         self._put_down_unit(block, box, platform, ORDINALS[m["ordinal"]] if m["ordinal"] else None)
 

@@ -56,7 +56,6 @@ from __future__ import annotations
 import warnings
 from contextlib import ExitStack
 
-import mujoco
 import numpy as np
 import torch
 from torch import Tensor
