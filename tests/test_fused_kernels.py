@@ -85,3 +85,47 @@ def test_on_frame_queries_read_the_stored_frames(monkeypatch):
     half = lib.state(torch.tensor([0]), torch.tensor([0.5 / 30.0]))
     ends = lib.state(torch.tensor([0, 0]), torch.tensor([0.0, 1.0 / 30.0]))
     torch.testing.assert_close(half.body_pos[0], ends.body_pos.mean(0), atol=1e-6, rtol=0)
+
+
+def test_readout_matches_the_torch_path():
+    from hetskills_runtime.sim.model import SimModel
+    from hetskills_runtime.sim.mujoco_backend import MujocoBackend
+
+    sim = MujocoBackend(SimModel(), 4, threads=1)
+    g = torch.Generator().manual_seed(6)
+    for _ in range(6):  # the humanoid starts standing and slumps under random targets: contacts and motion
+        fused = sim.step(0.3 * torch.randn(4, 69, generator=g))
+    qpos = torch.from_numpy(sim.states[:, sim.qpos_slice]).float()
+    qvel = torch.from_numpy(sim.states[:, sim.qvel_slice]).float()
+    reference = sim._humanoid_readout(qpos, qvel, torch.from_numpy(sim._out_sensor).float())
+    assert fused.in_contact.any() and fused.joint_power.min() > 0
+    assert torch.equal(fused.in_contact, reference["in_contact"])
+    for name, value in reference.items():
+        torch.testing.assert_close(getattr(fused, name), value, atol=2e-5, rtol=1e-5, msg=name)
+    sim.close()
+
+
+def test_tracking_reward_matches_the_reward_functions():
+    from hetskills_runtime.sim.tasks import tracking as tracking_module
+    from hetskills_runtime.sim.tasks.tracking_rewards import TERM_NAMES, TrackingRewardConfig, tracking_reward
+
+    g = torch.Generator().manual_seed(8)
+    n = 11
+    sim, ref = _random_state(n, g), _random_state(n, g)
+    ref.body_pos = sim.body_pos + 0.1 * torch.randn(n, 24, 3, generator=g)  # errors in the exponentials' useful range
+    sim.in_contact = torch.rand(n, 24, generator=g) < 0.3
+    sim.joint_power = torch.linspace(0.0, 1e5, n)  # the upper half beyond the energy clip
+    ref.contacts_smooth = torch.rand(n, 2, generator=g)
+    action, prev = torch.randn(n, 69, generator=g), torch.randn(n, 69, generator=g)
+    feet = tracking_module._FEET_ARRAY
+    cfg = TrackingRewardConfig()
+    terms, worst, mean = fused_kernels.tracking_reward(cfg, sim, ref, feet, action, prev)
+    sim_feet = torch.stack([sim.in_contact[:, f].any(-1) for f in feet], -1)
+    total, expected = tracking_reward(cfg, sim, ref, sim_feet, ref.contacts_smooth, action, prev)
+    for k, name in enumerate(TERM_NAMES):
+        torch.testing.assert_close(terms[k], expected[name], atol=1e-5, rtol=1e-5, msg=name)
+    torch.testing.assert_close(terms.sum(0), total, atol=1e-5, rtol=1e-5)
+    assert (terms[7] == cfg.energy_floor).any() and (terms[7] > cfg.energy_floor).any()
+    error = (sim.body_pos - ref.body_pos).norm(dim=-1)
+    torch.testing.assert_close(worst, error.max(-1).values, atol=1e-6, rtol=0)
+    torch.testing.assert_close(mean, error.mean(-1), atol=1e-6, rtol=0)

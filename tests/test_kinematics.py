@@ -3,7 +3,6 @@ import numpy as np
 import pytest
 import torch
 
-from hetskills_runtime.character import rotations as R
 from hetskills_runtime.character.kinematics import hinges_to_local_rot, local_rot_to_hinges, skeleton_fk
 from hetskills_runtime.character.mjcf import build_model
 from hetskills_runtime.character.skeleton import BODY_NAMES, NUM_DOFS, smpl_skeleton

@@ -102,6 +102,7 @@ class MotionState:
 
 _LERP_FIELDS = ("body_pos", "body_vel", "body_angvel", "hinge_vel", "contacts", "contacts_smooth")
 _SLERP_FIELDS = ("body_rot", "local_rot")
+_FIELDS = _LERP_FIELDS + _SLERP_FIELDS + ("hinge_pos",)
 # A query within this fraction of a frame of a stored frame reads that frame (1e-3 of 1/30 s: 33 us).
 _ON_FRAME = 1e-3
 
@@ -157,12 +158,25 @@ class MotionLibrary:
         self.start = torch.cumsum(self.num_frames, 0) - self.num_frames
         self.fps = torch.tensor([f.fps for f in frames], dtype=torch.float32, device=device)
         self.durations = (self.num_frames - 1).float() / self.fps
-        names = tuple(n for n in _LERP_FIELDS if n != "contacts_smooth") + _SLERP_FIELDS + ("hinge_pos",)
-        self._data = {n: torch.from_numpy(np.concatenate([getattr(f, n) for f in frames])).to(device) for n in names}
-        smooth = [_moving_average(f.contacts, self.contact_window) for f in frames]
-        self._data["contacts_smooth"] = torch.from_numpy(np.concatenate(smooth)).to(device)
+        columns = {n: np.concatenate([getattr(f, n) for f in frames]) for n in _FIELDS if n != "contacts_smooth"}
+        columns["contacts_smooth"] = np.concatenate([_moving_average(f.contacts, self.contact_window) for f in frames])
+        # One row per stored frame, every field side by side: a query is one gather of whole rows.
+        self._layout: dict[str, tuple[int, int, tuple[int, ...]]] = {}
+        col = 0
+        for n in _FIELDS:
+            shape = columns[n].shape[1:]
+            width = int(np.prod(shape))
+            self._layout[n] = (col, col + width, shape)
+            col += width
+        table = np.concatenate([columns[n].reshape(len(columns[n]), -1).astype(np.float32) for n in _FIELDS], axis=1)
+        self._table = torch.from_numpy(np.ascontiguousarray(table)).to(device)
         self.ids = [e.id for e in self.entries]
         self._index = {cid: i for i, cid in enumerate(self.ids)}
+
+    def _fields(self, rows: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Views of gathered table rows (B, D), one per field, in its own shape."""
+        b = rows.shape[0]
+        return {n: rows[:, lo:hi].view((b,) + shape) for n, (lo, hi, shape) in self._layout.items()}
 
     def __len__(self) -> int:
         return len(self.entries)
@@ -193,20 +207,16 @@ class MotionLibrary:
         w = (frame - f0.double()).clamp(0.0, 1.0).float()
         g0, g1 = self.start[idx] + f0, self.start[idx] + f1
         on_frame = (w < _ON_FRAME) | (w > 1.0 - _ON_FRAME)
-        if bool(on_frame.all()):  # every query on a stored frame (training's case): gathers only
-            g = torch.where(w > 0.5, g1, g0)
-            out = {n: self._data[n][g] for n in _LERP_FIELDS + _SLERP_FIELDS + ("hinge_pos",)}
+        if bool(on_frame.all()):  # every query on a stored frame (training's case): one gather
+            out = self._fields(self._table[torch.where(w > 0.5, g1, g0)])
             return MotionState(root_pos=out["body_pos"][:, 0], root_rot=out["body_rot"][:, 0], **out)
+        first, second = self._fields(self._table[g0]), self._fields(self._table[g1])
         out = {}
         for n in _LERP_FIELDS:
-            a, b = self._data[n][g0], self._data[n][g1]
-            ww = w.reshape((-1,) + (1,) * (a.dim() - 1))
-            out[n] = a + (b - a) * ww
+            a, b = first[n], second[n]
+            out[n] = a + (b - a) * w.reshape((-1,) + (1,) * (a.dim() - 1))
         for n in _SLERP_FIELDS:
-            a, b = self._data[n][g0], self._data[n][g1]
-            out[n] = R.quat_slerp(a, b, w.reshape(-1, 1, 1))
+            out[n] = R.quat_slerp(first[n], second[n], w.reshape(-1, 1, 1))
         # Hinge angles from the interpolated local rotations, so they agree with body_rot.
         out["hinge_pos"] = local_rot_to_hinges(out["local_rot"])
-        return MotionState(
-            root_pos=out["body_pos"][:, 0], root_rot=out["body_rot"][:, 0], **out
-        )
+        return MotionState(root_pos=out["body_pos"][:, 0], root_rot=out["body_rot"][:, 0], **out)

@@ -1,11 +1,22 @@
 """Fused CPU kernels (numba) for the per-step work of the tracking environment.
 
-The torch kernels of :mod:`.body_kinematics` and :mod:`.observations` issue about a hundred
-small tensor operations per control step; on a CPU their dispatch and temporaries cost more
-than the arithmetic. These kernels do the same computation in one compiled loop per
-environment and return the same numbers (to float32 rounding; tests compare them). They
-run only on CPU tensors, and only when numba is installed: :func:`available` says whether
-they do, and every caller falls back to the torch kernels otherwise (GPU tensors included).
+The torch kernels of :mod:`.body_kinematics`, :mod:`.observations`, the backend's readout and
+:mod:`.tasks.tracking_rewards` issue about a hundred small tensor operations per control step;
+on a CPU their dispatch and temporaries cost more than the arithmetic. These kernels do the
+same computation in one compiled loop per environment and return the same numbers (to
+float32 rounding; tests compare them):
+
+- :func:`readout`: rollout's final states and substep sensordata -> body poses and
+  velocities, hinges, contact forces and flags, actuator forces, joint power;
+- :func:`observations`: proprioception and the K goal frames;
+- :func:`tracking_reward`: the eight weighted reward terms and the body position errors
+  (early termination);
+- :func:`body_state`: forward kinematics alone.
+
+Each splits the environments into one chunk per numba thread (``NUMBA_NUM_THREADS``,
+default all cores: the simulator's pool is idle while they run). They run only on CPU
+tensors, and only when numba is installed: :func:`available` says whether they do, and every
+caller falls back to the torch kernels otherwise (GPU tensors included).
 
 ``HETSKILLS_FUSED=0`` turns them off (to compare or to debug).
 """
@@ -34,6 +45,18 @@ def available(*tensors: Tensor) -> bool:
 
 def _jit(fn):
     return numba.njit(cache=True, nogil=True)(fn) if numba is not None else fn
+
+
+def _parallel_jit(fn):
+    return numba.njit(cache=True, nogil=True, parallel=True)(fn) if numba is not None else fn
+
+
+_prange = numba.prange if numba is not None else range
+
+
+def _chunks() -> int:
+    """Row chunks per kernel call: one per numba thread (``NUMBA_NUM_THREADS``, default all cores)."""
+    return numba.get_num_threads() if numba is not None else 1
 
 
 # -- quaternion helpers (w, x, y, z), on scalars -----------------------------------------------
@@ -98,9 +121,9 @@ def _six_d_into(m, out, k):
 
 
 @_jit
-def _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w_local, hinge_pos, hinge_vel, pos, rot, vel, angvel):
-    n, nb = pos.shape[0], pos.shape[1]
-    for e in range(n):
+def _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w_local, hinge_pos, hinge_vel, pos, rot, vel, angvel, lo, hi):
+    nb = pos.shape[1]
+    for e in range(lo, hi):
         pos[e, 0] = root_pos[e]
         rot[e, 0] = root_rot[e]
         vel[e, 0] = root_vel[e]
@@ -139,9 +162,9 @@ def _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w_local, hi
 
 
 @_jit
-def _observations(body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, proprio, goal):
+def _observations(body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, proprio, goal, lo, hi):
     """proprio (N, 289) and goal (N, K*576), laid out as :mod:`.observations` documents."""
-    n, nb = body_pos.shape[0], body_pos.shape[1]
+    nb = body_pos.shape[1]
     frames = ref_pos.shape[0]
     h = np.empty((3, 3))
     rb = np.empty((nb, 3, 3))
@@ -150,7 +173,7 @@ def _observations(body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, r
     t = np.empty((3, 3))
     v = np.empty(3)
     per = nb * 3
-    for e in range(n):
+    for e in range(lo, hi):
         _heading_inverse(body_rot[e, 0], h)
         for b in range(nb):
             _qmat(body_rot[e, b], rb[b])
@@ -191,6 +214,144 @@ def _observations(body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, r
                 _rotate_into(h, v, goal[e], base + 3 * per + 12 * nb + 3 * b)
 
 
+@_jit
+def _readout(states, sensor, qpos0, qvel0, root_qpos, root_qvel, hinge_qpos, hinge_qvel, contact_adr, force_adr, jointvel_adr,
+             parents, offsets, root_pos, root_rot, root_vel, root_w, hinge_pos, hinge_vel, body_pos, body_rot, body_vel, body_angvel,
+             contact_force, in_contact, actuator_force, joint_power, time, lo, hi):
+    """SimReadout arrays of ``mujoco.rollout``'s final states (N, state size) and its substeps'
+    sensordata (N, substeps, nsensordata), as :class:`..mujoco_backend.MujocoBackend` documents."""
+    substeps = sensor.shape[1]
+    inv = 1.0 / substeps
+    for e in range(lo, hi):
+        s = states[e]
+        for k in range(3):
+            root_pos[e, k] = s[qpos0 + root_qpos + k]
+            root_vel[e, k] = s[qvel0 + root_qvel + k]
+            root_w[e, k] = s[qvel0 + root_qvel + 3 + k]
+        for k in range(4):
+            root_rot[e, k] = s[qpos0 + root_qpos + 3 + k]
+        for j in range(hinge_qpos.shape[0]):
+            hinge_pos[e, j] = s[qpos0 + hinge_qpos[j]]
+            hinge_vel[e, j] = s[qvel0 + hinge_qvel[j]]
+        time[e] = s[0]
+        for b in range(contact_adr.shape[0]):
+            a = contact_adr[b]
+            touching = False
+            f0, f1, f2 = 0.0, 0.0, 0.0
+            for t in range(substeps):
+                touching = touching or sensor[e, t, a] > 0.0
+                f0 += sensor[e, t, a + 1]
+                f1 += sensor[e, t, a + 2]
+                f2 += sensor[e, t, a + 3]
+            in_contact[e, b] = touching
+            contact_force[e, b, 0], contact_force[e, b, 1], contact_force[e, b, 2] = f0 * inv, f1 * inv, f2 * inv
+        power = 0.0
+        for j in range(force_adr.shape[0]):
+            total = 0.0
+            for t in range(substeps):
+                f = sensor[e, t, force_adr[j]]
+                total += f
+                power += abs(f * sensor[e, t, jointvel_adr[j]])
+            actuator_force[e, j] = total * inv
+        joint_power[e] = power * inv
+    _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w, hinge_pos, hinge_vel, body_pos, body_rot, body_vel, body_angvel, lo, hi)
+
+
+@_jit
+def _tracking_reward(coef, body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, in_contact, feet,
+                     ref_contact, action, prev_action, joint_power, terms, max_error, mean_error, lo, hi):
+    """The weighted terms (8, N) of :func:`..tasks.tracking_rewards.tracking_reward` (same order,
+    same formulas) and each environment's largest and mean body position error (m)."""
+    w_gp, w_gr, w_jv, w_jav, w_rh = coef[0], coef[1], coef[2], coef[3], coef[4]
+    k_gp, k_gr, k_jv, k_jav, k_rh = coef[5], coef[6], coef[7], coef[8], coef[9]
+    w_contact, w_smooth, w_energy, energy_floor = coef[10], coef[11], coef[12], coef[13]
+    nb = body_pos.shape[1]
+    for e in range(lo, hi):
+        gp, gr, jv, jav, worst, mean = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        for b in range(nb):
+            sq = 0.0
+            for k in range(3):
+                d = ref_pos[e, b, k] - body_pos[e, b, k]
+                sq += d * d
+                d = ref_vel[e, b, k] - body_vel[e, b, k]
+                jv += d * d
+                d = ref_angvel[e, b, k] - body_angvel[e, b, k]
+                jav += d * d
+            gp += sq
+            dist = math.sqrt(sq)
+            worst = max(worst, dist)
+            mean += dist
+            q, p = ref_rot[e, b], body_rot[e, b]
+            dq = _qmul(q[0], q[1], q[2], q[3], p[0], -p[1], -p[2], -p[3])
+            angle = 2.0 * math.atan2(math.sqrt(dq[1] * dq[1] + dq[2] * dq[2] + dq[3] * dq[3]), abs(dq[0]))
+            gr += angle * angle
+        dh = ref_pos[e, 0, 2] - body_pos[e, 0, 2]
+        mismatch = 0.0
+        for f in range(feet.shape[0]):
+            touching = 0.0
+            for j in range(feet.shape[1]):
+                if in_contact[e, feet[f, j]]:
+                    touching = 1.0
+            mismatch += abs(touching - ref_contact[e, f])
+        smooth = 0.0
+        for j in range(action.shape[1]):
+            d = action[e, j] - prev_action[e, j]
+            smooth += d * d
+        terms[0, e] = w_gp * math.exp(-k_gp * gp / nb)
+        terms[1, e] = w_gr * math.exp(-k_gr * gr / nb)
+        terms[2, e] = w_jv * math.exp(-k_jv * jv / nb)
+        terms[3, e] = w_jav * math.exp(-k_jav * jav / nb)
+        terms[4, e] = w_rh * math.exp(-k_rh * dh * dh)
+        terms[5, e] = w_contact * mismatch / feet.shape[0]
+        terms[6, e] = w_smooth * smooth
+        terms[7, e] = max(w_energy * joint_power[e], energy_floor)
+        max_error[e], mean_error[e] = worst, mean / nb
+
+
+# -- parallel drivers: each kernel above runs on rows [lo, hi); these split the N environments
+# into one contiguous chunk per numba thread (its scratch arrays allocated once per chunk).
+
+
+@_parallel_jit
+def _body_state_rows(chunks, parents, offsets, root_pos, root_rot, root_vel, root_w_local, hinge_pos, hinge_vel, pos, rot, vel, angvel):
+    n = pos.shape[0]
+    chunks = max(1, min(chunks, n))
+    for c in _prange(chunks):
+        _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w_local, hinge_pos, hinge_vel, pos, rot, vel, angvel,
+                    n * c // chunks, n * (c + 1) // chunks)
+
+
+@_parallel_jit
+def _observations_rows(chunks, body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, proprio, goal):
+    n = body_pos.shape[0]
+    chunks = max(1, min(chunks, n))
+    for c in _prange(chunks):
+        _observations(body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, proprio, goal,
+                      n * c // chunks, n * (c + 1) // chunks)
+
+
+@_parallel_jit
+def _readout_rows(chunks, states, sensor, qpos0, qvel0, root_qpos, root_qvel, hinge_qpos, hinge_qvel, contact_adr, force_adr, jointvel_adr,
+                  parents, offsets, root_pos, root_rot, root_vel, root_w, hinge_pos, hinge_vel, body_pos, body_rot, body_vel, body_angvel,
+                  contact_force, in_contact, actuator_force, joint_power, time):
+    n = states.shape[0]
+    chunks = max(1, min(chunks, n))
+    for c in _prange(chunks):
+        _readout(states, sensor, qpos0, qvel0, root_qpos, root_qvel, hinge_qpos, hinge_qvel, contact_adr, force_adr, jointvel_adr,
+                 parents, offsets, root_pos, root_rot, root_vel, root_w, hinge_pos, hinge_vel, body_pos, body_rot, body_vel, body_angvel,
+                 contact_force, in_contact, actuator_force, joint_power, time, n * c // chunks, n * (c + 1) // chunks)
+
+
+@_parallel_jit
+def _tracking_reward_rows(chunks, coef, body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, in_contact, feet,
+                          ref_contact, action, prev_action, joint_power, terms, max_error, mean_error):
+    n = body_pos.shape[0]
+    chunks = max(1, min(chunks, n))
+    for c in _prange(chunks):
+        _tracking_reward(coef, body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, in_contact, feet,
+                         ref_contact, action, prev_action, joint_power, terms, max_error, mean_error, n * c // chunks, n * (c + 1) // chunks)
+
+
 # -- torch-facing wrappers -------------------------------------------------------------------------
 
 
@@ -204,8 +365,8 @@ def body_state(parents: np.ndarray, offsets: Tensor, root_pos, root_rot, root_ve
     f = torch.float32
     pos, rot = torch.empty(n, nb, 3, dtype=f), torch.empty(n, nb, 4, dtype=f)
     vel, angvel = torch.empty(n, nb, 3, dtype=f), torch.empty(n, nb, 3, dtype=f)
-    _body_state(
-        np.ascontiguousarray(parents, dtype=np.int64), _np(offsets.to(f)), _np(root_pos.to(f)), _np(root_rot.to(f)),
+    _body_state_rows(
+        _chunks(), np.ascontiguousarray(parents, dtype=np.int64), _np(offsets.to(f)), _np(root_pos.to(f)), _np(root_rot.to(f)),
         _np(root_vel.to(f)), _np(root_angvel_local.to(f)), _np(hinge_pos.to(f)), _np(hinge_vel.to(f)),
         pos.numpy(), rot.numpy(), vel.numpy(), angvel.numpy(),
     )
@@ -219,6 +380,48 @@ def observations(body_pos, body_rot, body_vel, body_angvel, references: list) ->
     refs = [torch.stack([getattr(r, name).to(f) for r in references]) for name in ("body_pos", "body_rot", "body_vel", "body_angvel")]
     proprio = torch.empty(n, 12 * nb + 1, dtype=f)
     goal = torch.empty(n, len(references) * 24 * nb, dtype=f)
-    _observations(_np(body_pos.to(f)), _np(body_rot.to(f)), _np(body_vel.to(f)), _np(body_angvel.to(f)),
+    _observations_rows(_chunks(), _np(body_pos.to(f)), _np(body_rot.to(f)), _np(body_vel.to(f)), _np(body_angvel.to(f)),
                   *(_np(r) for r in refs), proprio.numpy(), goal.numpy())
     return proprio, goal
+
+
+def readout(states: np.ndarray, sensor: np.ndarray, model, parents: np.ndarray, offsets: Tensor) -> dict[str, Tensor]:
+    """The humanoid's SimReadout fields (float32 tensors, ``in_contact`` bool) of rollout's
+    final ``states`` (N, state size) and ``sensor`` (N, substeps, nsensordata); ``model`` a SimModel."""
+    n, nh, nb = states.shape[0], len(model.hinge_qpos), len(parents)
+    f = torch.float32
+    out = {
+        "root_pos": torch.empty(n, 3, dtype=f), "root_rot": torch.empty(n, 4, dtype=f), "root_vel": torch.empty(n, 3, dtype=f),
+        "root_w": torch.empty(n, 3, dtype=f), "hinge_pos": torch.empty(n, nh, dtype=f), "hinge_vel": torch.empty(n, nh, dtype=f),
+        "body_pos": torch.empty(n, nb, 3, dtype=f), "body_rot": torch.empty(n, nb, 4, dtype=f), "body_vel": torch.empty(n, nb, 3, dtype=f),
+        "body_angvel": torch.empty(n, nb, 3, dtype=f), "contact_force": torch.empty(n, nb, 3, dtype=f),
+        "in_contact": torch.empty(n, nb, dtype=torch.bool), "actuator_force": torch.empty(n, len(model.force_adr), dtype=f),
+        "joint_power": torch.empty(n, dtype=f), "time": torch.empty(n, dtype=f),
+    }
+    nq = model.mj.nq
+    _readout_rows(
+        _chunks(), np.ascontiguousarray(states), np.ascontiguousarray(sensor), 1, 1 + nq, model.root_qpos, model.root_qvel,
+        *(np.ascontiguousarray(a, dtype=np.int64) for a in (model.hinge_qpos, model.hinge_qvel, model.contact_adr, model.force_adr,
+                                                           model.jointvel_adr, parents)),
+        _np(offsets.to(f)), *(t.numpy() for t in out.values()),
+    )
+    for name in ("root_pos", "root_rot", "root_vel", "root_w"):
+        del out[name]
+    return out
+
+
+def tracking_reward(cfg, sim, ref, feet: np.ndarray, action: Tensor, prev_action: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """(weighted terms (8, N) in the order of ``tracking_rewards.TERM_NAMES``, largest body error (N,),
+    mean body error (N,)); ``cfg`` a TrackingRewardConfig, ``sim`` a SimReadout, ``ref`` a MotionState,
+    ``feet`` (2, bodies per foot) body indices."""
+    n = sim.body_pos.shape[0]
+    f = torch.float32
+    coef = np.array([cfg.w_gp, cfg.w_gr, cfg.w_jv, cfg.w_jav, cfg.w_rh, cfg.k_gp, cfg.k_gr, cfg.k_jv, cfg.k_jav, cfg.k_rh,
+                     cfg.w_contact, cfg.w_smooth, cfg.w_energy, cfg.energy_floor])
+    terms, worst, mean = torch.empty(8, n, dtype=f), torch.empty(n, dtype=f), torch.empty(n, dtype=f)
+    _tracking_reward_rows(
+        _chunks(), coef, *(_np(t.to(f)) for t in (sim.body_pos, sim.body_rot, sim.body_vel, sim.body_angvel, ref.body_pos, ref.body_rot, ref.body_vel, ref.body_angvel)),
+        _np(sim.in_contact), np.ascontiguousarray(feet, dtype=np.int64), _np(ref.contacts_smooth.to(f)), _np(action.to(f)),
+        _np(prev_action.to(f)), _np(sim.joint_power.to(f)), terms.numpy(), worst.numpy(), mean.numpy(),
+    )
+    return terms, worst, mean

@@ -26,6 +26,7 @@ from torch import Tensor
 from ..character import rotations as R
 from ..character.skeleton import smpl_skeleton
 from .backend import HumanoidState, SimBackend, SimReadout, object_states
+from . import fused_kernels
 from .body_kinematics import body_state
 from .model import SimModel
 
@@ -156,30 +157,34 @@ class MujocoBackend(SimBackend):
 
     def _compute_readout(self, rows: np.ndarray | None) -> SimReadout:
         """Readout of all environments, or of ``rows`` only."""
-        mdl = self.model
         states = self.states if rows is None else self.states[rows]
-        # float32 kinematics: 1e-5 m resolution within 100 m of the origin, twice as fast.
-        qpos = torch.from_numpy(states[:, self.qpos_slice]).float()
-        qvel = torch.from_numpy(states[:, self.qvel_slice]).float()
-        rp = mdl.root_qpos
-        rv = mdl.root_qvel
+        sensor = self._out_sensor if rows is None else self._out_sensor[rows]
+        faulted = torch.from_numpy(self._faulted.copy() if rows is None else self._faulted[rows])
+        qpos = torch.from_numpy(states[:, self.qpos_slice])
+        qvel = torch.from_numpy(states[:, self.qvel_slice])
+        objects = [t.float() for t in object_states(self.model, qpos, qvel)]
+        if fused_kernels.available():
+            humanoid = fused_kernels.readout(states, sensor, self.model, self._parents, self._offsets)
+        else:
+            humanoid = self._humanoid_readout(qpos.float(), qvel.float(), torch.from_numpy(sensor).float())
+            humanoid["time"] = torch.from_numpy(states[:, 0].copy()).float()
+        return SimReadout(**humanoid, object_pos=objects[0], object_rot=objects[1], object_vel=objects[2], object_angvel=objects[3], faulted=faulted)
+
+    def _humanoid_readout(self, qpos: Tensor, qvel: Tensor, sensor: Tensor) -> dict[str, Tensor]:
+        """The torch path of :func:`.fused_kernels.readout` (float32 kinematics: 1e-5 m resolution
+        within 100 m of the origin)."""
+        mdl = self.model
+        rp, rv = mdl.root_qpos, mdl.root_qvel
         bodies = body_state(
             self._parents, self._offsets, qpos[:, rp : rp + 3], qpos[:, rp + 3 : rp + 7], qvel[:, rv : rv + 3],
             qvel[:, rv + 3 : rv + 6], qpos[:, mdl.hinge_qpos], qvel[:, mdl.hinge_qvel],
         )
-        sensor = torch.from_numpy(self._out_sensor if rows is None else self._out_sensor[rows]).float()
         contact = sensor[..., mdl.contact_adr[:, None] + np.arange(4)]  # (N, S, 24, 4)
         force = sensor[..., mdl.force_adr]
         jvel = sensor[..., mdl.jointvel_adr]
-        obj_pos, obj_rot, obj_vel, obj_w = object_states(self.model, qpos, qvel)
-        f = torch.float32
-        return SimReadout(
-            body_pos=bodies.pos.to(f), body_rot=bodies.rot.to(f), body_vel=bodies.vel.to(f), body_angvel=bodies.angvel.to(f),
-            hinge_pos=qpos[:, mdl.hinge_qpos].to(f), hinge_vel=qvel[:, mdl.hinge_qvel].to(f),
-            contact_force=contact[..., 1:].mean(1).to(f), in_contact=(contact[..., 0] > 0).any(1),
-            actuator_force=force.mean(1).to(f), joint_power=(force * jvel).abs().sum(-1).mean(1).to(f),
-            object_pos=obj_pos.to(f), object_rot=obj_rot.to(f), object_vel=obj_vel.to(f), object_angvel=obj_w.to(f),
-            time=torch.from_numpy(states[:, 0].copy()).to(f),
-            faulted=torch.from_numpy(self._faulted.copy() if rows is None else self._faulted[rows]),
+        return dict(
+            body_pos=bodies.pos, body_rot=bodies.rot, body_vel=bodies.vel, body_angvel=bodies.angvel,
+            hinge_pos=qpos[:, mdl.hinge_qpos], hinge_vel=qvel[:, mdl.hinge_qvel],
+            contact_force=contact[..., 1:].mean(1), in_contact=(contact[..., 0] > 0).any(1),
+            actuator_force=force.mean(1), joint_power=(force * jvel).abs().sum(-1).mean(1),
         )
-

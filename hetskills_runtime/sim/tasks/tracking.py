@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -20,11 +21,13 @@ from ...character.skeleton import NUM_DOFS, body_index
 from ...motion.library import MotionLibrary, MotionState
 from ..backend import HumanoidState, SimReadout, make_backend
 from ..model import SimConfig, SimModel
+from .. import fused_kernels
 from ..observations import GOAL_FRAME_DIM, PROPRIO_DIM, tracking_features
 from .sampling import FailureRateSampler
-from .tracking_rewards import TrackingRewardConfig, tracking_reward
+from .tracking_rewards import TERM_NAMES, TrackingRewardConfig, tracking_reward
 
 _FEET = [[body_index(f"{s}_Ankle"), body_index(f"{s}_Toe")] for s in ("L", "R")]
+_FEET_ARRAY = np.array(_FEET)
 
 
 @dataclass
@@ -142,17 +145,15 @@ class TrackingTask:
         self.elapsed += self.dt
         refs = self._references(self.clip, self.time)
         ref = refs[0]
-        feet = torch.stack([r.in_contact[:, f].any(-1) for f in _FEET], -1)
-        reward, terms = tracking_reward(self.cfg.reward, r, ref, feet, ref.contacts_smooth, actions, self.prev_action)
+        reward, terms, worst_error, mean_error = self._reward(r, ref, actions)
         self.prev_action = actions.detach().clone()
-        deviation = (r.body_pos - ref.body_pos).norm(dim=-1)
-        terminated = (deviation > self.cfg.termination_distance).any(-1) | r.faulted
+        terminated = (worst_error > self.cfg.termination_distance) | r.faulted
         truncated = ~terminated & (
             (self.time >= self.library.durations[self.clip] - 1e-6) | (self.elapsed >= self.cfg.max_episode_seconds - 1e-6)
         )
         reward = torch.where(r.faulted, torch.zeros_like(reward), reward)
         done = terminated | truncated
-        info = {"reward_terms": terms, "faulted": r.faulted.clone(), "mean_body_error": deviation.mean(-1), "clip": self.clip.clone()}
+        info = {"reward_terms": terms, "faulted": r.faulted.clone(), "mean_body_error": mean_error, "clip": self.clip.clone()}
         if done.any():
             ids = done.nonzero().flatten()
             info["final_observation"] = self._observation(_rows(r, ids), [_rows(f, ids) for f in refs[1:]], self.prev_action[ids])
@@ -163,6 +164,16 @@ class TrackingTask:
             for full, part in zip(refs, fresh):
                 _patch(full, ids, part)
         return self._observation(self.readout, refs[1:], self.prev_action), reward, terminated, truncated, info
+
+    def _reward(self, r: SimReadout, ref: MotionState, actions: Tensor) -> tuple[Tensor, dict[str, Tensor], Tensor, Tensor]:
+        """(reward, weighted terms, largest and mean body position error) of each environment."""
+        if fused_kernels.available(r.body_pos, actions):
+            stacked, worst, mean = fused_kernels.tracking_reward(self.cfg.reward, r, ref, _FEET_ARRAY, actions, self.prev_action)
+            return stacked.sum(0), dict(zip(TERM_NAMES, stacked)), worst, mean
+        feet = torch.stack([r.in_contact[:, f].any(-1) for f in _FEET], -1)
+        reward, terms = tracking_reward(self.cfg.reward, r, ref, feet, ref.contacts_smooth, actions, self.prev_action)
+        deviation = (r.body_pos - ref.body_pos).norm(dim=-1)
+        return reward, terms, deviation.max(-1).values, deviation.mean(-1)
 
     def close(self) -> None:
         self.sim.close()

@@ -34,6 +34,9 @@ class TrackingRewardConfig:
     contact_window: int = 7  # frames over which the reference contact signal is smoothed
 
 
+TERM_NAMES = ("gp", "gr", "jv", "jav", "rh", "contact", "smooth", "energy")  # the keys of tracking_reward's terms, in order
+
+
 def _exp(k: float, err: Tensor) -> Tensor:
     return torch.exp(-k * err)
 
