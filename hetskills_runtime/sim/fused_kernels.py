@@ -13,8 +13,9 @@ float32 rounding; tests compare them):
   (early termination);
 - :func:`body_state`: forward kinematics alone.
 
-Each splits the environments into one chunk per numba thread (``NUMBA_NUM_THREADS``,
-default all cores: the simulator's pool is idle while they run). They run only on CPU
+They run on one thread: split over numba's threads (``parallel=True``) they measured no
+faster at N = 256 and slower at N = 1 and 64, where the OpenMP workers' spin-wait takes
+the cores from the simulator's own thread pool. They run only on CPU
 tensors, and only when numba is installed: :func:`available` says whether they do, and every
 caller falls back to the torch kernels otherwise (GPU tensors included).
 
@@ -45,18 +46,6 @@ def available(*tensors: Tensor) -> bool:
 
 def _jit(fn):
     return numba.njit(cache=True, nogil=True)(fn) if numba is not None else fn
-
-
-def _parallel_jit(fn):
-    return numba.njit(cache=True, nogil=True, parallel=True)(fn) if numba is not None else fn
-
-
-_prange = numba.prange if numba is not None else range
-
-
-def _chunks() -> int:
-    """Row chunks per kernel call: one per numba thread (``NUMBA_NUM_THREADS``, default all cores)."""
-    return numba.get_num_threads() if numba is not None else 1
 
 
 # -- quaternion helpers (w, x, y, z), on scalars -----------------------------------------------
@@ -121,9 +110,9 @@ def _six_d_into(m, out, k):
 
 
 @_jit
-def _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w_local, hinge_pos, hinge_vel, pos, rot, vel, angvel, lo, hi):
-    nb = pos.shape[1]
-    for e in range(lo, hi):
+def _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w_local, hinge_pos, hinge_vel, pos, rot, vel, angvel):
+    n, nb = pos.shape[0], pos.shape[1]
+    for e in range(n):
         pos[e, 0] = root_pos[e]
         rot[e, 0] = root_rot[e]
         vel[e, 0] = root_vel[e]
@@ -162,7 +151,7 @@ def _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w_local, hi
 
 
 @_jit
-def _observations(body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, proprio, goal, lo, hi):
+def _observations(body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, proprio, goal):
     """proprio (N, 289) and goal (N, K*576), laid out as :mod:`.observations` documents."""
     nb = body_pos.shape[1]
     frames = ref_pos.shape[0]
@@ -173,7 +162,7 @@ def _observations(body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, r
     t = np.empty((3, 3))
     v = np.empty(3)
     per = nb * 3
-    for e in range(lo, hi):
+    for e in range(body_pos.shape[0]):
         _heading_inverse(body_rot[e, 0], h)
         for b in range(nb):
             _qmat(body_rot[e, b], rb[b])
@@ -217,12 +206,12 @@ def _observations(body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, r
 @_jit
 def _readout(states, sensor, qpos0, qvel0, root_qpos, root_qvel, hinge_qpos, hinge_qvel, contact_adr, force_adr, jointvel_adr,
              parents, offsets, root_pos, root_rot, root_vel, root_w, hinge_pos, hinge_vel, body_pos, body_rot, body_vel, body_angvel,
-             contact_force, in_contact, actuator_force, joint_power, time, lo, hi):
+             contact_force, in_contact, actuator_force, joint_power, time):
     """SimReadout arrays of ``mujoco.rollout``'s final states (N, state size) and its substeps'
     sensordata (N, substeps, nsensordata), as :class:`..mujoco_backend.MujocoBackend` documents."""
     substeps = sensor.shape[1]
     inv = 1.0 / substeps
-    for e in range(lo, hi):
+    for e in range(states.shape[0]):
         s = states[e]
         for k in range(3):
             root_pos[e, k] = s[qpos0 + root_qpos + k]
@@ -254,19 +243,19 @@ def _readout(states, sensor, qpos0, qvel0, root_qpos, root_qvel, hinge_qpos, hin
                 power += abs(f * sensor[e, t, jointvel_adr[j]])
             actuator_force[e, j] = total * inv
         joint_power[e] = power * inv
-    _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w, hinge_pos, hinge_vel, body_pos, body_rot, body_vel, body_angvel, lo, hi)
+    _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w, hinge_pos, hinge_vel, body_pos, body_rot, body_vel, body_angvel)
 
 
 @_jit
 def _tracking_reward(coef, body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, in_contact, feet,
-                     ref_contact, action, prev_action, joint_power, terms, max_error, mean_error, lo, hi):
+                     ref_contact, action, prev_action, joint_power, terms, max_error, mean_error):
     """The weighted terms (8, N) of :func:`..tasks.tracking_rewards.tracking_reward` (same order,
     same formulas) and each environment's largest and mean body position error (m)."""
     w_gp, w_gr, w_jv, w_jav, w_rh = coef[0], coef[1], coef[2], coef[3], coef[4]
     k_gp, k_gr, k_jv, k_jav, k_rh = coef[5], coef[6], coef[7], coef[8], coef[9]
     w_contact, w_smooth, w_energy, energy_floor = coef[10], coef[11], coef[12], coef[13]
-    nb = body_pos.shape[1]
-    for e in range(lo, hi):
+    n, nb = body_pos.shape[0], body_pos.shape[1]
+    for e in range(n):
         gp, gr, jv, jav, worst, mean = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         for b in range(nb):
             sq = 0.0
@@ -308,50 +297,6 @@ def _tracking_reward(coef, body_pos, body_rot, body_vel, body_angvel, ref_pos, r
         max_error[e], mean_error[e] = worst, mean / nb
 
 
-# -- parallel drivers: each kernel above runs on rows [lo, hi); these split the N environments
-# into one contiguous chunk per numba thread (its scratch arrays allocated once per chunk).
-
-
-@_parallel_jit
-def _body_state_rows(chunks, parents, offsets, root_pos, root_rot, root_vel, root_w_local, hinge_pos, hinge_vel, pos, rot, vel, angvel):
-    n = pos.shape[0]
-    chunks = max(1, min(chunks, n))
-    for c in _prange(chunks):
-        _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w_local, hinge_pos, hinge_vel, pos, rot, vel, angvel,
-                    n * c // chunks, n * (c + 1) // chunks)
-
-
-@_parallel_jit
-def _observations_rows(chunks, body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, proprio, goal):
-    n = body_pos.shape[0]
-    chunks = max(1, min(chunks, n))
-    for c in _prange(chunks):
-        _observations(body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, proprio, goal,
-                      n * c // chunks, n * (c + 1) // chunks)
-
-
-@_parallel_jit
-def _readout_rows(chunks, states, sensor, qpos0, qvel0, root_qpos, root_qvel, hinge_qpos, hinge_qvel, contact_adr, force_adr, jointvel_adr,
-                  parents, offsets, root_pos, root_rot, root_vel, root_w, hinge_pos, hinge_vel, body_pos, body_rot, body_vel, body_angvel,
-                  contact_force, in_contact, actuator_force, joint_power, time):
-    n = states.shape[0]
-    chunks = max(1, min(chunks, n))
-    for c in _prange(chunks):
-        _readout(states, sensor, qpos0, qvel0, root_qpos, root_qvel, hinge_qpos, hinge_qvel, contact_adr, force_adr, jointvel_adr,
-                 parents, offsets, root_pos, root_rot, root_vel, root_w, hinge_pos, hinge_vel, body_pos, body_rot, body_vel, body_angvel,
-                 contact_force, in_contact, actuator_force, joint_power, time, n * c // chunks, n * (c + 1) // chunks)
-
-
-@_parallel_jit
-def _tracking_reward_rows(chunks, coef, body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, in_contact, feet,
-                          ref_contact, action, prev_action, joint_power, terms, max_error, mean_error):
-    n = body_pos.shape[0]
-    chunks = max(1, min(chunks, n))
-    for c in _prange(chunks):
-        _tracking_reward(coef, body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, in_contact, feet,
-                         ref_contact, action, prev_action, joint_power, terms, max_error, mean_error, n * c // chunks, n * (c + 1) // chunks)
-
-
 # -- torch-facing wrappers -------------------------------------------------------------------------
 
 
@@ -365,8 +310,8 @@ def body_state(parents: np.ndarray, offsets: Tensor, root_pos, root_rot, root_ve
     f = torch.float32
     pos, rot = torch.empty(n, nb, 3, dtype=f), torch.empty(n, nb, 4, dtype=f)
     vel, angvel = torch.empty(n, nb, 3, dtype=f), torch.empty(n, nb, 3, dtype=f)
-    _body_state_rows(
-        _chunks(), np.ascontiguousarray(parents, dtype=np.int64), _np(offsets.to(f)), _np(root_pos.to(f)), _np(root_rot.to(f)),
+    _body_state(
+        np.ascontiguousarray(parents, dtype=np.int64), _np(offsets.to(f)), _np(root_pos.to(f)), _np(root_rot.to(f)),
         _np(root_vel.to(f)), _np(root_angvel_local.to(f)), _np(hinge_pos.to(f)), _np(hinge_vel.to(f)),
         pos.numpy(), rot.numpy(), vel.numpy(), angvel.numpy(),
     )
@@ -380,7 +325,7 @@ def observations(body_pos, body_rot, body_vel, body_angvel, references: list) ->
     refs = [torch.stack([getattr(r, name).to(f) for r in references]) for name in ("body_pos", "body_rot", "body_vel", "body_angvel")]
     proprio = torch.empty(n, 12 * nb + 1, dtype=f)
     goal = torch.empty(n, len(references) * 24 * nb, dtype=f)
-    _observations_rows(_chunks(), _np(body_pos.to(f)), _np(body_rot.to(f)), _np(body_vel.to(f)), _np(body_angvel.to(f)),
+    _observations(_np(body_pos.to(f)), _np(body_rot.to(f)), _np(body_vel.to(f)), _np(body_angvel.to(f)),
                   *(_np(r) for r in refs), proprio.numpy(), goal.numpy())
     return proprio, goal
 
@@ -399,8 +344,8 @@ def readout(states: np.ndarray, sensor: np.ndarray, model, parents: np.ndarray, 
         "joint_power": torch.empty(n, dtype=f), "time": torch.empty(n, dtype=f),
     }
     nq = model.mj.nq
-    _readout_rows(
-        _chunks(), np.ascontiguousarray(states), np.ascontiguousarray(sensor), 1, 1 + nq, model.root_qpos, model.root_qvel,
+    _readout(
+        np.ascontiguousarray(states), np.ascontiguousarray(sensor), 1, 1 + nq, model.root_qpos, model.root_qvel,
         *(np.ascontiguousarray(a, dtype=np.int64) for a in (model.hinge_qpos, model.hinge_qvel, model.contact_adr, model.force_adr,
                                                            model.jointvel_adr, parents)),
         _np(offsets.to(f)), *(t.numpy() for t in out.values()),
@@ -419,8 +364,8 @@ def tracking_reward(cfg, sim, ref, feet: np.ndarray, action: Tensor, prev_action
     coef = np.array([cfg.w_gp, cfg.w_gr, cfg.w_jv, cfg.w_jav, cfg.w_rh, cfg.k_gp, cfg.k_gr, cfg.k_jv, cfg.k_jav, cfg.k_rh,
                      cfg.w_contact, cfg.w_smooth, cfg.w_energy, cfg.energy_floor])
     terms, worst, mean = torch.empty(8, n, dtype=f), torch.empty(n, dtype=f), torch.empty(n, dtype=f)
-    _tracking_reward_rows(
-        _chunks(), coef, *(_np(t.to(f)) for t in (sim.body_pos, sim.body_rot, sim.body_vel, sim.body_angvel, ref.body_pos, ref.body_rot, ref.body_vel, ref.body_angvel)),
+    _tracking_reward(
+        coef, *(_np(t.to(f)) for t in (sim.body_pos, sim.body_rot, sim.body_vel, sim.body_angvel, ref.body_pos, ref.body_rot, ref.body_vel, ref.body_angvel)),
         _np(sim.in_contact), np.ascontiguousarray(feet, dtype=np.int64), _np(ref.contacts_smooth.to(f)), _np(action.to(f)),
         _np(prev_action.to(f)), _np(sim.joint_power.to(f)), terms.numpy(), worst.numpy(), mean.numpy(),
     )
