@@ -129,3 +129,18 @@ def test_tracking_reward_matches_the_reward_functions():
     error = (sim.body_pos - ref.body_pos).norm(dim=-1)
     torch.testing.assert_close(worst, error.max(-1).values, atol=1e-6, rtol=0)
     torch.testing.assert_close(mean, error.mean(-1), atol=1e-6, rtol=0)
+
+
+def test_numpy_frame_lookup_equals_the_torch_one():
+    rng = np.random.default_rng(1)
+    clips = []
+    for k, t in enumerate((40, 25, 7)):
+        hinges = torch.tensor(rng.uniform(-0.6, 0.6, size=(t, 69)))
+        root_q = R.quat_normalize(torch.tensor(rng.normal(size=(t, 4)) * 0.1 + [1, 0, 0, 0]))
+        clips.append(MotionClip(30.0, np.zeros((t, 3)) + [0, 0, 0.9], hinges_to_local_rot(hinges, root_q).numpy(), name=f"c{k}"))
+    lib = MotionLibrary.from_clips(clips)
+    ids = torch.tensor(rng.integers(0, 3, size=200))
+    times = torch.tensor(rng.uniform(-0.5, 2.0, size=200))  # before the start, between frames, past the end
+    times[:50] = torch.round(times[:50] * 30.0) / 30.0
+    for a, b in zip(lib._locate(ids, times), lib._locate_numpy(ids, times)):
+        assert torch.equal(a, b)

@@ -170,6 +170,7 @@ class MotionLibrary:
             col += width
         table = np.concatenate([columns[n].reshape(len(columns[n]), -1).astype(np.float32) for n in _FIELDS], axis=1)
         self._table = torch.from_numpy(np.ascontiguousarray(table)).to(device)
+        self._clip_arrays = None  # numpy copies of the per-clip arrays, made on the first CPU query
         self.ids = [e.id for e in self.entries]
         self._index = {cid: i for i, cid in enumerate(self.ids)}
 
@@ -187,6 +188,27 @@ class MotionLibrary:
             raise KeyError(f"clip '{clip_id}' is in the library but was not loaded here ({len(self)} clips loaded)")
         return self._index[clip_id]
 
+    def _locate(self, idx: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Table rows of the frames before and after each query, and the weight of the second."""
+        t = torch.minimum(t.clamp_min(0.0), self.durations[idx].double())
+        frame = t * self.fps[idx].double()  # float64: k / fps * fps lands on k
+        f0 = torch.minimum(frame.floor().long(), self.num_frames[idx] - 1)
+        f1 = torch.minimum(f0 + 1, self.num_frames[idx] - 1)
+        w = (frame - f0.double()).clamp(0.0, 1.0).float()
+        return self.start[idx] + f0, self.start[idx] + f1, w
+
+    def _locate_numpy(self, idx: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`_locate` of CPU tensors in numpy (the same numbers, a fifth of the dispatch cost)."""
+        if self._clip_arrays is None:
+            self._clip_arrays = (self.durations.double().numpy(), self.fps.double().numpy(), (self.num_frames - 1).numpy(), self.start.numpy())
+        durations, fps, last, start = self._clip_arrays
+        i = idx.numpy()
+        frame = np.minimum(np.maximum(t.numpy(), 0.0), durations[i]) * fps[i]
+        f0 = np.minimum(np.floor(frame).astype(np.int64), last[i])
+        f1 = np.minimum(f0 + 1, last[i])
+        w = np.clip(frame - f0, 0.0, 1.0).astype(np.float32)
+        return torch.from_numpy(start[i] + f0), torch.from_numpy(start[i] + f1), torch.from_numpy(w)
+
     def state(self, clip_ids, times) -> MotionState:
         """Reference state of clip ``clip_ids[b]`` (indices into this library, or ids) at
         ``times[b]`` seconds (clamped to the clip)."""
@@ -200,12 +222,7 @@ class MotionLibrary:
             raise ValueError(f"state(): {idx.numel()} clip ids but {t.numel()} times")
         if (idx < 0).any() or (idx >= len(self)).any():
             raise IndexError(f"state(): clip index out of range 0..{len(self) - 1}")
-        t = torch.minimum(t.clamp_min(0.0), self.durations[idx].double())
-        frame = t * self.fps[idx].double()  # float64: k / fps * fps lands on k
-        f0 = torch.minimum(frame.floor().long(), self.num_frames[idx] - 1)
-        f1 = torch.minimum(f0 + 1, self.num_frames[idx] - 1)
-        w = (frame - f0.double()).clamp(0.0, 1.0).float()
-        g0, g1 = self.start[idx] + f0, self.start[idx] + f1
+        g0, g1, w = self._locate_numpy(idx, t) if idx.device.type == "cpu" else self._locate(idx, t)
         on_frame = (w < _ON_FRAME) | (w > 1.0 - _ON_FRAME)
         if bool(on_frame.all()):  # every query on a stored frame (training's case): one gather
             out = self._fields(self._table[torch.where(w > 0.5, g1, g0)])

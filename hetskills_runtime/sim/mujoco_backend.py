@@ -67,6 +67,9 @@ class MujocoBackend(SimBackend):
         order = np.argsort(m.body_mocapid[mocap_bodies])
         self._ctrl[:, :, m.nu : m.nu + 3 * m.nmocap] = m.body_pos[mocap_bodies[order]].ravel()
         self._ctrl[:, :, m.nu + 3 * m.nmocap :] = m.body_quat[mocap_bodies[order]].ravel()
+        ids = model.actuator_ids
+        contiguous = bool((np.diff(ids) == 1).all())
+        self._target_columns = slice(int(ids[0]), int(ids[-1]) + 1) if contiguous else ids  # a slice copies without fancy indexing
         self._models = [m] * num_envs  # skip_checks=True wants the per-environment list
 
     # -- state packing -----------------------------------------------------------------
@@ -128,7 +131,7 @@ class MujocoBackend(SimBackend):
         tgt = targets.detach().double().numpy().copy()
         if bad_targets.any():
             tgt[bad_targets] = self.states[bad_targets][:, self.qpos_slice][:, self.model.hinge_qpos]
-        self._ctrl[:, :, self.model.actuator_ids] = tgt[:, None, :]  # actuator i is ctrl column i
+        self._ctrl[:, :, self._target_columns] = tgt[:, None, :]  # actuator i is ctrl column i
         start_time = self.states[:, 0].copy()
         mj_rollout.rollout(
             self._models, self.datas, self.states, self._ctrl, control_spec=int(self.control_spec), nstep=self.substeps, skip_checks=True,

@@ -1,5 +1,5 @@
-# Stage 1 on a 2-core CPU: small networks, 64 environments, the starter library's train split.
-num_envs: 64
+# Stage 1 on a 2-core CPU: small networks, 256 environments, the starter library's train split.
+num_envs: 256   # from iteration 2614 (64 before): 8192 samples an iteration, ~1.8x the samples/s, half the KL per update
 iterations: 100000
 checkpoint_minutes: 5
 out: runs/tracking_cpu
@@ -7,6 +7,6 @@ decoder: {num_parts: 2, latent_dim: 64, state_feature_dim: 512, state_hidden: [5
 encoder: {num_parts: 2, latent_dim: 64, future_frames: 2, hidden: [512, 256]}
 critic_hidden: [512, 256]
 ppo: {steps_per_env: 32, epochs: 2, minibatches: 4, policy_lr: 5.0e-5, critic_lr: 3.0e-4, action_log_std: -2.9}  # 2 epochs: with 75% of samples clipped after the first, later epochs add little but time
-warmstart_env_steps: 150   # x 64 envs of PD-to-reference play, cloned before PPO
+warmstart_env_steps: 150   # x num_envs of PD-to-reference play, cloned before PPO
 warmstart_epochs: 15
 resume_from: training/checkpoints/tracking_cpu.pt   # committed resume point (a later session continues from here)

@@ -101,7 +101,8 @@ class TrackingTask:
             self._start(ids, clip_ids, times)
         return self.observe()
 
-    def _start(self, ids: Tensor, clip_ids: Tensor | None, times: Tensor | None) -> None:
+    def _start(self, ids: Tensor, clip_ids: Tensor | None, times: Tensor | None) -> list[MotionState]:
+        """Starts episodes in ``ids``; returns their references at k = 0..K control steps ahead."""
         clips = self.sampler.sample(len(ids)) if clip_ids is None else torch.as_tensor(clip_ids, dtype=torch.long)
         if times is None:
             span = (self.library.durations[clips] - self.cfg.future_frames * self.dt).clamp_min(0.0)
@@ -113,9 +114,10 @@ class TrackingTask:
             times = torch.where(rsi, start_frame / fps, torch.zeros(len(ids), dtype=torch.float64))
         times = torch.as_tensor(times, dtype=torch.float64)
         self.clip[ids], self.time[ids], self.elapsed[ids] = clips, times, 0.0
-        ref = self.library.state(clips, times)
-        self.readout = self.sim.reset(ids, reference_to_sim_state(ref, self.cfg.init_height_offset))
-        self.prev_action[ids] = ref.hinge_pos
+        refs = self._references(clips, times)
+        self.readout = self.sim.reset(ids, reference_to_sim_state(refs[0], self.cfg.init_height_offset))
+        self.prev_action[ids] = refs[0].hinge_pos
+        return refs
 
     def reference(self, ahead: int = 0) -> MotionState:
         return self.library.state(self.clip, self.time + ahead * self.dt)
@@ -159,8 +161,7 @@ class TrackingTask:
             info["final_observation"] = self._observation(_rows(r, ids), [_rows(f, ids) for f in refs[1:]], self.prev_action[ids])
             info["done_ids"] = ids
             self.sampler.update(self.clip[ids], terminated[ids])
-            self._start(ids, None, None)
-            fresh = self._references(self.clip[ids], self.time[ids])
+            fresh = self._start(ids, None, None)
             for full, part in zip(refs, fresh):
                 _patch(full, ids, part)
         return self._observation(self.readout, refs[1:], self.prev_action), reward, terminated, truncated, info
