@@ -7,12 +7,14 @@
   collect   the rollout part alone (samples/s of collect time)
   env       TrackingTask.step with the reference hinge angles as PD targets, no networks
 
-    python benchmarks/train_throughput.py [--sizes 16 64] [--iterations 3] [--threads T] [--library DIR]
+    python benchmarks/train_throughput.py [--sizes 16 64] [--iterations 3] [--threads T] [--update-threads U] [--library DIR]
 
 Prints a table and writes benchmarks/results/train_throughput.json (with machine info and
-the load average, since a shared machine skews the numbers). Torch runs on one thread by
-default: with other processes on the cores, 2 threads made the PPO update 5-10x slower
-(threads waiting on each other); ``--threads 0`` keeps torch's own choice.
+the load average, since a shared machine skews the numbers). Torch threads follow the config
+(``torch_threads`` while collecting, ``update_threads`` in the PPO update); ``--threads`` and
+``--update-threads`` override them (0 = torch's own choice). Run it alone on the machine: with
+other processes on the cores, 2 threads made the PPO update 5-10x slower (threads waiting on
+each other).
 """
 
 from __future__ import annotations
@@ -36,10 +38,10 @@ ROOT = Path(__file__).resolve().parents[1]
 CPU_CONFIG = ROOT / "training" / "configs" / "tracking_cpu.yaml"
 
 
-def bench_train(library: MotionLibrary, config: Path, n: int, iterations: int) -> tuple[dict, TrackingTrainer]:
+def bench_train(library: MotionLibrary, config: Path, n: int, iterations: int, threads: dict) -> tuple[dict, TrackingTrainer]:
     with tempfile.TemporaryDirectory(prefix="train_throughput_") as out:
         # no behaviour-cloning warm start: it runs once before PPO and is not part of an iteration
-        overrides = {"num_envs": n, "out": out, "checkpoint_minutes": 1e9}
+        overrides = {"num_envs": n, "out": out, "checkpoint_minutes": 1e9, **threads}
         if "warmstart_env_steps" in TrackingTrainConfig.__dataclass_fields__:
             overrides["warmstart_env_steps"] = 0
         cfg = load_train_config(config, overrides)
@@ -88,17 +90,16 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[16, 64])
     parser.add_argument("--iterations", type=int, default=3, help="training iterations per size (the first is not timed)")
     parser.add_argument("--env-seconds", type=float, default=3.0, help="timing window of the env-only measurement")
-    parser.add_argument("--threads", type=int, default=1,
-                        help="torch threads; 0 = torch's default (on a shared 2-core machine 1 is several times faster)")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads while collecting (default: the config's torch_threads)")
+    parser.add_argument("--update-threads", type=int, default=None, help="torch threads of the PPO update (default: the config's update_threads)")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "train_throughput.json")
     args = parser.parse_args()
     if args.iterations < 2:
         parser.error("--iterations must be at least 2 (the first one is not timed)")
 
-    if args.threads > 0:
-        torch.set_num_threads(args.threads)
+    threads = {k: v for k, v in (("torch_threads", args.threads), ("update_threads", args.update_threads)) if v is not None}
     start = time.perf_counter()
-    cfg = load_train_config(args.config)
+    cfg = load_train_config(args.config, threads)
     library_dir = args.library or (Path(cfg.library) if cfg.library else default_library_dir())
     library = MotionLibrary(library_dir, split=args.split, contact_window=cfg.reward.contact_window)
     load_avg_start = os.getloadavg()
@@ -107,7 +108,7 @@ def main() -> None:
     print(f"{len(library)} {args.split} clips from {library_dir}; config {args.config.name}; samples (control steps) per second")
     print(header, flush=True)
     for n in args.sizes:
-        row, trainer = bench_train(library, args.config, n, args.iterations)
+        row, trainer = bench_train(library, args.config, n, args.iterations, threads)
         env = bench_env(trainer, args.env_seconds)
         trainer.task.close()
         row = {"num_envs": n, **row, "env_steps_per_s": env, "train_over_env": row["train_samples_per_s"] / env}
@@ -121,7 +122,8 @@ def main() -> None:
         "machine": f"{platform.machine()} {os.cpu_count()} cores, {platform.processor() or 'cpu'} ({platform.node()})",
         "python": platform.python_version(),
         "torch": torch.__version__,
-        "torch_threads": torch.get_num_threads(),
+        "torch_threads": cfg.torch_threads,
+        "update_threads": cfg.update_threads or cfg.torch_threads,
         "mujoco": mujoco.__version__,
         "device": "cpu",
         "config": str(args.config.relative_to(ROOT) if args.config.is_relative_to(ROOT) else args.config),

@@ -19,6 +19,7 @@ import json
 import os
 import platform
 import time
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -88,9 +89,12 @@ class TrackingTrainConfig:
     seed: int = 0
     backend: str = "mujoco"
     device: str = "cpu"
-    # Intra-op threads of torch; the simulator has its own thread pool, and on a small CPU two
-    # torch threads competing with it made PPO updates ~10x slower than one (measured, 2 cores).
+    # Intra-op threads of torch while collecting: the simulator's own pool has the cores then,
+    # and two torch threads competing with it made steps ~10x slower than one (measured, 2 cores).
     torch_threads: int = 1  # 0 = torch's default
+    # Threads of the PPO update, when the simulator is idle (0: torch_threads). Two made the
+    # update 1.85x faster on the 2-core machine, alone on it; give each rank its share under torchrun.
+    update_threads: int = 0
     critic_hidden: list[int] = field(default_factory=lambda: [512, 256])
     decoder: DecoderConfig = field(default_factory=DecoderConfig)
     encoder: TrackingEncoderConfig = field(default_factory=TrackingEncoderConfig)
@@ -104,6 +108,18 @@ class TrackingTrainConfig:
     # "expert" action = the next reference frame's hinge angles, on states visited by it.
     warmstart_env_steps: int = 0
     warmstart_epochs: int = 20
+
+
+@contextmanager
+def _torch_threads(count: int):
+    """Runs the block with ``count`` torch intra-op threads (0: unchanged)."""
+    before = torch.get_num_threads()
+    if count > 0:
+        torch.set_num_threads(count)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def _rank_world() -> tuple[int, int]:
@@ -319,7 +335,8 @@ class TrackingTrainer:
             start = time.time()
             self.collect()
             collect_s = time.time() - start
-            update = ppo_update(self.policy_ddp, self.critic_ddp, self.policy_opt, self.critic_opt, self.storage, self.cfg.ppo, self.generator)
+            with _torch_threads(self.cfg.update_threads):
+                update = ppo_update(self.policy_ddp, self.critic_ddp, self.policy_opt, self.critic_opt, self.storage, self.cfg.ppo, self.generator)
             # Normalizer statistics move only between iterations: with a 0.055 rad action std,
             # a shift during collection would make the stored log-probabilities stale.
             with torch.no_grad():

@@ -2,6 +2,7 @@
 num_envs: 256   # from iteration 2614 (64 before): 8192 samples an iteration, ~1.8x the samples/s, half the KL per update
 iterations: 100000
 checkpoint_minutes: 5
+update_threads: 2   # the PPO update on both cores (the simulator is idle then): 1.85x faster than one thread
 out: runs/tracking_cpu
 decoder: {num_parts: 2, latent_dim: 64, state_feature_dim: 512, state_hidden: [512], controller_hidden: [512, 256]}
 encoder: {num_parts: 2, latent_dim: 64, future_frames: 2, hidden: [512, 256]}
