@@ -63,3 +63,20 @@ def test_resume_takes_the_configs_learning_rates(library, tmp_path):
     adaptive = TrackingTrainer(load_train_config(None, {**TINY, "out": str(out), "ppo.desired_kl": 0.01}), library)
     assert adaptive.resume()
     assert [g["lr"] for g in adaptive.policy_opt.param_groups] == [1e-6]  # the schedule owns the policy rate
+
+
+def test_update_threads_apply_to_the_update_only(library, tmp_path, monkeypatch):
+    import training.tracking_stage as stage
+
+    seen = []
+    real_update = stage.ppo_update
+
+    def spy(*args, **kwargs):
+        seen.append(torch.get_num_threads())
+        return real_update(*args, **kwargs)
+
+    monkeypatch.setattr(stage, "ppo_update", spy)
+    trainer = TrackingTrainer(load_train_config(None, {**TINY, "out": str(tmp_path), "torch_threads": 1, "update_threads": 2}), library)
+    trainer.train(2)
+    assert seen == [2, 2]
+    assert torch.get_num_threads() == 1  # collection (and whatever runs after) keeps torch_threads
