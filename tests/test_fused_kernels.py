@@ -117,10 +117,10 @@ def test_tracking_reward_matches_the_reward_functions():
     sim.joint_power = torch.linspace(0.0, 1e5, n)  # the upper half beyond the energy clip
     ref.contacts_smooth = torch.rand(n, 2, generator=g)
     action, prev = torch.randn(n, 69, generator=g), torch.randn(n, 69, generator=g)
-    feet = tracking_module._FEET_ARRAY
+    feet = tracking_module._FEET
     cfg = TrackingRewardConfig()
     terms, worst, mean = fused_kernels.tracking_reward(cfg, sim, ref, feet, action, prev)
-    sim_feet = torch.stack([sim.in_contact[:, f].any(-1) for f in feet], -1)
+    sim_feet = torch.stack([sim.in_contact[:, torch.from_numpy(f)].any(-1) for f in feet], -1)
     total, expected = tracking_reward(cfg, sim, ref, sim_feet, ref.contacts_smooth, action, prev)
     for k, name in enumerate(TERM_NAMES):
         torch.testing.assert_close(terms[k], expected[name], atol=1e-5, rtol=1e-5, msg=name)

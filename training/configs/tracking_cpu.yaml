@@ -1,5 +1,5 @@
 # Stage 1 on a 2-core CPU: small networks, 256 environments, the starter library's train split.
-num_envs: 256   # from iteration 2614 (64 before): 8192 samples an iteration, ~1.8x the samples/s, half the KL per update
+num_envs: 256   # from iteration 2614 (64 before): 8192 samples an iteration, about half the KL per update
 iterations: 100000
 checkpoint_minutes: 5
 update_threads: 2   # the PPO update on both cores (the simulator is idle then): 1.85x faster than one thread

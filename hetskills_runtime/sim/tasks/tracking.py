@@ -26,8 +26,7 @@ from ..observations import GOAL_FRAME_DIM, PROPRIO_DIM, tracking_features
 from .sampling import FailureRateSampler
 from .tracking_rewards import TERM_NAMES, TrackingRewardConfig, tracking_reward
 
-_FEET = [[body_index(f"{s}_Ankle"), body_index(f"{s}_Toe")] for s in ("L", "R")]
-_FEET_ARRAY = np.array(_FEET)
+_FEET = np.array([[body_index(f"{s}_Ankle"), body_index(f"{s}_Toe")] for s in ("L", "R")])  # (foot, body)
 
 
 @dataclass
@@ -169,9 +168,9 @@ class TrackingTask:
     def _reward(self, r: SimReadout, ref: MotionState, actions: Tensor) -> tuple[Tensor, dict[str, Tensor], Tensor, Tensor]:
         """(reward, weighted terms, largest and mean body position error) of each environment."""
         if fused_kernels.available(r.body_pos, actions):
-            stacked, worst, mean = fused_kernels.tracking_reward(self.cfg.reward, r, ref, _FEET_ARRAY, actions, self.prev_action)
+            stacked, worst, mean = fused_kernels.tracking_reward(self.cfg.reward, r, ref, _FEET, actions, self.prev_action)
             return stacked.sum(0), dict(zip(TERM_NAMES, stacked)), worst, mean
-        feet = torch.stack([r.in_contact[:, f].any(-1) for f in _FEET], -1)
+        feet = torch.stack([r.in_contact[:, torch.from_numpy(f)].any(-1) for f in _FEET], -1)
         reward, terms = tracking_reward(self.cfg.reward, r, ref, feet, ref.contacts_smooth, actions, self.prev_action)
         deviation = (r.body_pos - ref.body_pos).norm(dim=-1)
         return reward, terms, deviation.max(-1).values, deviation.mean(-1)
