@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from hetskills_runtime.cli import app
-from hetskills_runtime.program.loader import ProgramError, dump_program, load_program, parse_program
+from hetskills_runtime.program.loader import ProgramError, dump_program, format_path, load_program, parse_program
 from hetskills_runtime.program.models import Program
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,12 +83,12 @@ BROKEN = {
                        "two_boxes.yaml:16:15 units[2].condition.object: 'box3' is not an object of the scene (box1, box2, desk)"),
     "unknown_key.yaml": (UNKNOWN_KEY,
                          "unknown_key.yaml:4:44 units[0].condition.sped: unknown key; did you mean 'speed'? "
-                         "expected one of: clip, file, start, end, speed, align"),
+                         "expected one of: clip, file, start, end, speed, align, blend_in"),
     "bad_type.yaml": (BAD_TYPE, "bad_type.yaml:5:42 units[0].terminate.seconds: expected a number, got 'five'"),
     "too_fast.yaml": (TOO_FAST, "too_fast.yaml:6:18 units[0].condition.max_speed: expected a number <= 5, got 6.0"),
     "missing_condition.yaml": (MISSING_CONDITION,
                                "missing_condition.yaml:5:5 units[1].condition: missing; expected a mapping with keys "
-                               "clip, file, start, end, speed, align"),
+                               "clip, file, start, end, speed, align, blend_in"),
 }
 
 
@@ -315,3 +315,11 @@ def test_fuzz_mutated_valid_programs(text):
 @given(st.one_of(_VALUES.map(lambda v: yaml.safe_dump(v, allow_unicode=True)), st.text(max_size=200)))
 def test_fuzz_random_documents(text):
     _assert_located(text)
+
+
+def test_a_key_ending_in_a_newline_is_quoted_on_its_one_line():
+    """Found by the fuzz test: ``? 'A\\n\\n  '`` is the key "A\\n", which once printed raw and split the message."""
+    assert format_path(["units", 0, "A\n"]) == "units[0]['A\\n']"
+    with pytest.raises(ProgramError) as err:
+        parse_program("? 'A\n\n  '\n: null\n", "fuzz.yaml")
+    assert "fuzz.yaml:1:3 ['A\\n']: unknown key; expected one of: name, description, scene, units" in str(err.value).splitlines()

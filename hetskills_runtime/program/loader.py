@@ -70,7 +70,7 @@ class ProgramError(ValueError):
         super().__init__("\n".join(str(p) for p in problems))
 
 
-_PLAIN_KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+_PLAIN_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]*")
 
 
 def format_path(path: Iterable[Union[str, int]]) -> str:
@@ -80,7 +80,7 @@ def format_path(path: Iterable[Union[str, int]]) -> str:
     for k in path[:24]:
         if isinstance(k, int):
             out += f"[{k}]"
-        elif _PLAIN_KEY.match(k):
+        elif _PLAIN_KEY.fullmatch(k):  # whole key: "A\n" (a YAML key can end in a newline) is quoted
             out += f".{k}" if out else k
         else:  # odd keys (spaces, dots, control characters) quoted, escaped, never blank
             esc = k.encode("unicode_escape").decode("ascii").replace("'", "\\'").replace(" ", "\\x20")
