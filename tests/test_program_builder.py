@@ -113,9 +113,10 @@ def punch_kick_cartwheel() -> Program:
 
 
 def demo_tracking() -> Program:
-    b = ProgramBuilder("demo_tracking", description="A humanoid walks, waves with both hands, then bows, tracking three clips of the starter library.")
-    b.tracking("bn1_walk_normal_001", name="walk", init=spawn(pose=clip_frame("bn1_walk_normal_001", 0.0)), until=schedule_complete())
-    for name, clip in (("wave", "bn2_wave-both-hands_normal_001"), ("bow", "bn1_bow_normal_001")):
+    b = ProgramBuilder("demo_tracking", description="A humanoid waves with both hands, bows, then walks off, tracking three clips of the starter library.")
+    wave = "bn2_wave-both-hands_normal_001"
+    b.tracking(wave, name="wave", init=spawn(pose=clip_frame(wave, 0.0)), until=schedule_complete())
+    for name, clip in (("bow", "bn1_bow_normal_001"), ("walk", "bn2_walk_normal_001")):
         b.tracking(clip, name=name, init=from_previous(memory="keep"), until=schedule_complete())
     return b.build()
 

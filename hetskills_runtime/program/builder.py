@@ -98,10 +98,11 @@ def _unit(skill: str, condition: Any, until: Any, init: Any, memory: Optional[st
 
 
 def tracking(clip: Optional[str] = None, *, file: Optional[str] = None, start: Optional[float] = None, end: Optional[float] = None,
-             speed: Optional[float] = None, align: Optional[str] = None, until=None, init=None, memory=None, name=None,
-             on_failure=None) -> TaskUnit:
-    """Track a library clip (or clip ``file``), optionally a time range at a playback speed."""
-    cond = TrackingCondition(**_given(clip=clip, file=file, start=start, end=end, speed=speed, align=align))
+             speed: Optional[float] = None, align: Optional[str] = None, blend_in: Optional[float] = None, until=None, init=None,
+             memory=None, name=None, on_failure=None) -> TaskUnit:
+    """Track a library clip (or clip ``file``), optionally a time range at a playback speed, blending in from the
+    character's own pose over ``blend_in`` seconds."""
+    cond = TrackingCondition(**_given(clip=clip, file=file, start=start, end=end, speed=speed, align=align, blend_in=blend_in))
     return _unit("tracking", cond, until, init, memory, name, on_failure)
 
 

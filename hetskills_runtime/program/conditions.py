@@ -71,6 +71,12 @@ class _Playback(_ClipSource):
 class TrackingCondition(_Playback):
     """Motion tracking: follow a reference clip (a time range of it, at a playback speed)."""
 
+    blend_in: Annotated[float, Field(ge=0, le=5.0, allow_inf_nan=False)] = Field(
+        0.0,
+        description="Seconds over which the reference goes from the character's own pose and momentum into the clip, "
+        "for a unit that starts from the previous unit's state (0: the clip from its first frame).",
+    )
+
 
 class VRTrackingCondition(_Playback):
     """VR tracking: follow head and both-hand trajectories (the Head, L_Hand and R_Hand bodies of

@@ -28,6 +28,7 @@ from ..sim.observations import tracking_features
 from .compile import ExecutionPlan
 from .models import Retry, TrackingUnit
 from .predicates import StepContext, TerminateEvaluator
+from .transition import Transition
 
 FALL_ERROR = 0.5  # m, mean body error against the reference
 FALL_HEIGHT = 0.3  # m, pelvis height
@@ -178,6 +179,7 @@ class ProgramExecutor:
             shift = readout.body_pos[env_ids, 0, :2] - turned[:, :2]
         else:
             yaw, shift = torch.zeros(n), torch.zeros(n, 2)
+        transition = self._transition(unit, readout, env_ids, align_reference(first, yaw, shift))
         evaluator = TerminateEvaluator(unit.terminate, self.program.scene, n)
         start_objects = {k: readout.object_pos[env_ids, j].clone() for j, k in enumerate(self.object_names)}
         ended = torch.zeros(n, dtype=torch.bool)
@@ -190,7 +192,10 @@ class ProgramExecutor:
         steps = int(math.ceil(self.max_unit_seconds / self.dt))
         for _ in range(steps):
             clip_t = start_t + elapsed * speed
-            refs = [align_reference(self.library.state([clip] * n, [min(clip_t + k * self.dt * speed, end_t)] * n), yaw, shift) for k in (1, 2)]
+            refs = []
+            for k in (1, 2):
+                ref = align_reference(self.library.state([clip] * n, [min(clip_t + k * self.dt * speed, end_t)] * n), yaw, shift)
+                refs.append(transition.apply(ref, elapsed + k * self.dt) if transition is not None else ref)
             proprio, goal = tracking_features(_Rows(readout, env_ids), refs)
             with torch.no_grad():
                 latents = encoder(proprio, goal, self.prev_action[env_ids])
@@ -234,6 +239,14 @@ class ProgramExecutor:
                 self.recorder.unit_event(index, unit.name or unit.skill, unit.skill, "end", reason=ended_by[k],
                                          success=bool(success[k]), time_s=self.time, env=int(env_ids[k]))
         return ended_by, success, seconds
+
+
+    def _transition(self, unit: TrackingUnit, readout, env_ids: Tensor, clip_start: MotionState) -> Transition | None:
+        seconds = unit.condition.blend_in
+        if seconds <= 0.0 or not unit.initialization.starts_from_previous or self.time == 0.0:
+            return None
+        rows = _Rows(readout, env_ids)
+        return Transition.from_character(rows.body_pos, rows.body_rot, rows.body_vel, rows.body_angvel, clip_start, seconds)
 
 
 class _Rows:

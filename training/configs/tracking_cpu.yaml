@@ -7,7 +7,10 @@ out: runs/tracking_cpu
 decoder: {num_parts: 2, latent_dim: 64, state_feature_dim: 512, state_hidden: [512], controller_hidden: [512, 256]}
 encoder: {num_parts: 2, latent_dim: 64, future_frames: 2, hidden: [512, 256]}
 critic_hidden: [512, 256]
-ppo: {steps_per_env: 32, epochs: 2, minibatches: 4, policy_lr: 5.0e-5, critic_lr: 3.0e-4, action_log_std: -2.9}  # 2 epochs: with 75% of samples clipped after the first, later epochs add little but time
+# 2 epochs: with 75% of samples clipped after the first, later epochs add little but time.
+# policy_lr: 5e-5 up to iteration 3859, then the paper's 2e-5 (at 5e-5 the KL per update was 0.065 and 46% of
+# the samples were clipped, with test success flat at 81-82% over iterations 3380-3782).
+ppo: {steps_per_env: 32, epochs: 2, minibatches: 4, policy_lr: 2.0e-5, critic_lr: 3.0e-4, action_log_std: -2.9}
 warmstart_env_steps: 150   # x num_envs of PD-to-reference play, cloned before PPO
 warmstart_epochs: 15
 resume_from: training/checkpoints/tracking_cpu.pt   # committed resume point (a later session continues from here)
