@@ -23,6 +23,8 @@ Over 28 random pairs of train clips that the iteration-3782 tracker tracks alone
 episodes each; 106 second units whose first unit succeeded), the second unit succeeded 53
 times with no blend and 57 with ``blend_in: 0.3``; longer blends did worse (0.8 s: 21 of
 47 on the first 12 pairs, against 27 with none; 0.5 s: 24 of 59 on the other 16, against 26).
+Measured with ``python -m training.eval_handoffs --clips-from docs/results/train_2step.json``
+and ``--seed 0 --pairs 12 --blend 0 0.3 0.8``, then ``--seed 1 --pairs 16 --blend 0 0.3 0.5``.
 """
 
 from __future__ import annotations
