@@ -2,35 +2,16 @@
 
 import json
 
-import numpy as np
 import pytest
+from program_fixtures import export_untrained_tracking, write_standing_library
 
-from hetskills_runtime.decoder import DecoderConfig, SharedDecoder
-from hetskills_runtime.motion.clip import MotionClip
-from hetskills_runtime.motion.library import ClipEntry, Manifest
-from hetskills_runtime.sim.model import SimModel
-from skill_library.registry import export_tracking
-from skill_library.tracking import TrackingEncoder, TrackingEncoderConfig
 from training.eval_handoffs import draw_pairs, main, run_handoff, successful_clips, totals
 
 
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     root = tmp_path_factory.mktemp("handoffs")
-    (root / "lib" / "clips").mkdir(parents=True)
-    n = 10
-    rot = np.zeros((n, 24, 4), np.float32)
-    rot[..., 0] = 1
-    pos = np.zeros((n, 3), np.float32)
-    pos[:, 2] = SimModel().standing_height
-    entries = []
-    for name in ("still_a", "still_b"):
-        MotionClip(30.0, pos, rot, name).save(root / "lib" / "clips" / f"{name}.npz")
-        entries.append(ClipEntry(id=name, file=f"clips/{name}.npz", source="t", dataset="t", duration=0.3, num_frames=n, fps=30.0))
-    Manifest(clips=entries).write(root / "lib")
-    skills = root / "skills"
-    export_tracking(skills, TrackingEncoder(TrackingEncoderConfig(hidden=[32])), SharedDecoder(DecoderConfig(state_hidden=[32], controller_hidden=[32])), {"data": {}, "training": {}})
-    return root / "lib", skills
+    return write_standing_library(root / "lib", ["still_a", "still_b"], frames=10), export_untrained_tracking(root / "skills")
 
 
 def test_pairs_are_reproducible_and_never_a_clip_with_itself():

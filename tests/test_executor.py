@@ -1,20 +1,14 @@
 """Compiling and executing programs (tracking units) with freshly initialised skills."""
 
-import numpy as np
 import pytest
+from program_fixtures import export_untrained_tracking, write_standing_library
 
-from hetskills_runtime.decoder import DecoderConfig, SharedDecoder
-from hetskills_runtime.motion.clip import MotionClip
-from hetskills_runtime.motion.library import ClipEntry, Manifest
 from hetskills_runtime.program.compile import CompileError, compile_program, runnable_problems
 from hetskills_runtime.program.executor import ProgramExecutor
 from hetskills_runtime.program.loader import load_program
 from hetskills_runtime.record.mcap_recorder import McapRecorder
 from hetskills_runtime.record.replay import read_recording
-from hetskills_runtime.sim.model import SimModel
 from skill_library.checkpoints import CheckpointError
-from skill_library.registry import export_tracking
-from skill_library.tracking import TrackingEncoder, TrackingEncoderConfig
 
 PROGRAM = """\
 name: two_clips
@@ -36,16 +30,8 @@ units:
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     root = tmp_path_factory.mktemp("exec")
-    (root / "lib" / "clips").mkdir(parents=True)
-    n = 16
-    rot = np.zeros((n, 24, 4), np.float32)
-    rot[..., 0] = 1
-    pos = np.zeros((n, 3), np.float32)
-    pos[:, 2] = SimModel().standing_height
-    MotionClip(30.0, pos, rot, "still").save(root / "lib" / "clips" / "still.npz")
-    Manifest(clips=[ClipEntry(id="still", file="clips/still.npz", source="t", dataset="t", duration=0.5, num_frames=n, fps=30.0)]).write(root / "lib")
-    skills = root / "skills"
-    export_tracking(skills, TrackingEncoder(TrackingEncoderConfig(hidden=[32])), SharedDecoder(DecoderConfig(state_hidden=[32], controller_hidden=[32])), {"data": {}, "training": {}})
+    write_standing_library(root / "lib", ["still"], frames=16)
+    skills = export_untrained_tracking(root / "skills")
     (root / "p.yaml").write_text(PROGRAM)
     return root, skills
 
@@ -103,7 +89,7 @@ def test_compile_refuses_a_skill_trained_against_another_decoder(setup, tmp_path
 
     root, skills = setup
     other = tmp_path / "other"
-    export_tracking(other, TrackingEncoder(TrackingEncoderConfig(hidden=[32])), SharedDecoder(DecoderConfig(state_hidden=[32], controller_hidden=[32])), {"data": {}, "training": {}})
+    export_untrained_tracking(other)
     mixed = tmp_path / "mixed"
     shutil.copytree(skills, mixed)
     for ext in (".json", ".safetensors"):  # the tracking skill of another stage-1 run
