@@ -118,3 +118,13 @@ def test_blend_in_applies_to_a_unit_that_starts_from_the_previous_state(setup):
     assert blend is not None and blend.seconds == 0.3
     ex.time = 0.0
     assert ex._transition(blending(second, 0.3), ex.sim.readout(), rows, clip) is None  # no previous unit yet
+
+
+def test_losing_the_reference_is_told_apart_from_a_fall(setup, tmp_path):
+    root, skills = setup
+    far = PROGRAM.replace("condition: {clip: still}", "condition: {clip: still, align: world}")  # the clip stays at the origin
+    (tmp_path / "far.yaml").write_text(far)
+    plan = compile_program(load_program(tmp_path / "far.yaml"), skills_root=skills, library_dir=root / "lib")
+    out = ProgramExecutor(plan, episodes=1, max_unit_seconds=1.0).run()
+    assert out[0].ended_by == "off reference (mean body error > 0.5 m)" and not out[0].success
+    assert out[0].seconds == pytest.approx(1 / 30, abs=1e-4)  # the spawn is 2.2 m from the clip: the first step

@@ -5,8 +5,9 @@ written, episode e > 0 with hinge angles perturbed by seed + e). Every control s
 condition features -> the unit's encoder -> latents -> shared decoder -> PD targets ->
 simulation -> recorder -> terminate predicates. An environment whose unit ended keeps
 following the last frame of its condition until every environment is done with the unit.
-A unit fails on a fall (mean body error against the tracking reference above 0.5 m, or
-the pelvis below 0.3 m), a simulation fault, or a timeout predicate; ``on_failure`` then
+A unit fails on a fall (the pelvis below 0.3 m), on losing its reference (mean body error
+against the tracking reference above 0.5 m: the paper's failure criterion, reported apart
+since the character may still stand), a simulation fault, or a timeout predicate; ``on_failure`` then
 aborts that episode, skips to the next unit or retries the unit from its initialization.
 """
 
@@ -208,7 +209,8 @@ class ProgramExecutor:
             self.time += self.dt
             now = refs[0]
             error = (readout.body_pos[env_ids] - now.body_pos).norm(dim=-1).mean(-1)
-            fell = (error > FALL_ERROR) | (readout.body_pos[env_ids, 0, 2] < FALL_HEIGHT) | readout.faulted[env_ids]
+            low = readout.body_pos[env_ids, 0, 2] < FALL_HEIGHT
+            fell = (error > FALL_ERROR) | low | readout.faulted[env_ids]
             ctx = StepContext(
                 readout.body_pos[env_ids], {k: readout.object_pos[env_ids, j] for j, k in enumerate(self.object_names)},
                 {k: readout.object_rot[env_ids, j] for j, k in enumerate(self.object_names)}, torch.full((n,), elapsed),
@@ -222,7 +224,7 @@ class ProgramExecutor:
                 if ended[k]:
                     continue
                 if fell[k] and self.end_on_fall:
-                    ended[k], success[k], ended_by[k] = True, False, "fault" if readout.faulted[env_ids[k]] else "fall"
+                    ended[k], success[k], ended_by[k] = True, False, _failure(bool(readout.faulted[env_ids[k]]), bool(low[k]))
                 elif done[k]:
                     ended[k], success[k], ended_by[k] = True, not bool(failed_pred[k]), reasons[k]
                 if ended[k]:
@@ -247,6 +249,12 @@ class ProgramExecutor:
             return None
         rows = _Rows(readout, env_ids)
         return Transition.from_character(rows.body_pos, rows.body_rot, rows.body_vel, rows.body_angvel, clip_start, seconds)
+
+
+def _failure(faulted: bool, low: bool) -> str:
+    if faulted:
+        return "fault"
+    return "fall" if low else f"off reference (mean body error > {FALL_ERROR:g} m)"
 
 
 class _Rows:
