@@ -63,7 +63,7 @@ def test_sim_humanoid_has_the_skeleton_offsets():
 
 def test_starts_at_the_character_and_ends_on_the_moved_clip(poses):
     start, clip = poses
-    t = Transition.from_character(start.body_pos, start.body_rot, start.body_vel, start.body_angvel, clip, seconds=0.8)
+    t = Transition.from_character(start.body_pos, start.body_rot, start.body_vel, clip, seconds=0.8)
     first = t.apply(clip, 0.0)
     assert torch.allclose(first.body_pos, start.body_pos, atol=1e-5)
     assert torch.allclose(first.body_vel[:, 0, 0], torch.tensor([1.2, 0.0, -0.5]), atol=1e-6)
@@ -76,7 +76,7 @@ def test_starts_at_the_character_and_ends_on_the_moved_clip(poses):
 
 def test_midway_pose_keeps_the_bones_and_moves_monotonically(poses):
     start, clip = poses
-    t = Transition.from_character(start.body_pos, start.body_rot, start.body_vel, start.body_angvel, clip, seconds=0.8)
+    t = Transition.from_character(start.body_pos, start.body_rot, start.body_vel, clip, seconds=0.8)
     lengths = _bone_lengths(start.body_pos)
     errors = []
     for tau in (0.0, 0.2, 0.4, 0.6, 0.8):
@@ -96,4 +96,4 @@ def test_blend_in_field():
                                   tracking("b", init=from_previous(), blend_in=0.3, until=schedule_complete())))
     assert prog.units[1].condition.blend_in == 0.3
     with pytest.raises(ValueError, match="blend_in must be > 0"):
-        Transition.from_character(torch.zeros(1, 24, 3), torch.zeros(1, 24, 4), torch.zeros(1, 24, 3), torch.zeros(1, 24, 3), None, 0.0)
+        Transition.from_character(torch.zeros(1, 24, 3), torch.zeros(1, 24, 4), torch.zeros(1, 24, 3), None, 0.0)

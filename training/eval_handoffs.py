@@ -70,10 +70,6 @@ def run_handoff(first: str, second: str, blend_in: float, *, episodes: int, seed
     return HandoffResult(first, second, blend_in, len(seconds), sum(o.success for o in seconds), [round(o.seconds, 3) for o in seconds])
 
 
-def evaluate_handoffs(pairs: list[tuple[str, str]], blends: list[float], **kwargs) -> list[HandoffResult]:
-    return [run_handoff(a, b, blend, **kwargs) for a, b in pairs for blend in blends]
-
-
 def totals(results: list[HandoffResult]) -> dict[float, tuple[int, int]]:
     out: dict[float, tuple[int, int]] = {}
     for r in results:
@@ -99,7 +95,8 @@ def main(argv: list[str] | None = None) -> None:
     clips = successful_clips(args.clips_from) if args.clips_from else [e.id for e in Manifest.read(library).clips]
     results = []
     for a, b in draw_pairs(clips, args.pairs, args.seed):
-        row = evaluate_handoffs([(a, b)], args.blend, episodes=args.episodes, seed=args.episode_seed, library_dir=library, skills_root=args.skills)
+        row = [run_handoff(a, b, blend, episodes=args.episodes, seed=args.episode_seed, library_dir=library, skills_root=args.skills)
+               for blend in args.blend]
         results += row
         print(f"{a} -> {b}: " + "  ".join(f"blend {r.blend_in:g}: {r.succeeded}/{r.eligible}" for r in row), flush=True)
     for blend, (ok, n) in totals(results).items():

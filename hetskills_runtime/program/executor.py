@@ -242,13 +242,12 @@ class ProgramExecutor:
                                          success=bool(success[k]), time_s=self.time, env=int(env_ids[k]))
         return ended_by, success, seconds
 
-
     def _transition(self, unit: TrackingUnit, readout, env_ids: Tensor, clip_start: MotionState) -> Transition | None:
         seconds = unit.condition.blend_in
         if seconds <= 0.0 or not unit.initialization.starts_from_previous or self.time == 0.0:
             return None
         rows = _Rows(readout, env_ids)
-        return Transition.from_character(rows.body_pos, rows.body_rot, rows.body_vel, rows.body_angvel, clip_start, seconds)
+        return Transition.from_character(rows.body_pos, rows.body_rot, rows.body_vel, clip_start, seconds)
 
 
 def _failure(faulted: bool, low: bool) -> str:

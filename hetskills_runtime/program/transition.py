@@ -58,28 +58,22 @@ def local_rotations(body_rot: Tensor, parents) -> Tensor:
 class Transition:
     """The blend into a clip for one batch of characters (B rows)."""
 
-    start: MotionState  # the characters at the unit's start, as reference states
+    start_root: Tensor  # (B, 3) the characters' root positions when the unit starts
+    start_local: Tensor  # (B, 24, 4) and their local rotations (see :func:`local_rotations`)
     velocity: Tensor  # (B, 2) horizontal root velocity the clip lacks at the start, carried on and damped
     seconds: float
     skeleton: Skeleton
 
     @classmethod
-    def from_character(cls, body_pos: Tensor, body_rot: Tensor, body_vel: Tensor, body_angvel: Tensor,
-                       clip_start: MotionState, seconds: float, skeleton: Skeleton | None = None) -> "Transition":
+    def from_character(cls, body_pos: Tensor, body_rot: Tensor, body_vel: Tensor, clip_start: MotionState,
+                       seconds: float, skeleton: Skeleton | None = None) -> "Transition":
         """The characters' bodies (B, 24, ...) when the unit starts; ``clip_start`` the clip's
         (aligned) reference at that moment."""
         if seconds <= 0:
             raise ValueError(f"blend_in must be > 0 s, got {seconds:g}")
         skeleton = skeleton or smpl_skeleton()
-        local = local_rotations(body_rot, skeleton.parents)
-        b = body_pos.shape[0]
-        start = MotionState(
-            root_pos=body_pos[:, 0].clone(), root_rot=body_rot[:, 0].clone(), body_pos=body_pos.clone(),
-            body_rot=body_rot.clone(), body_vel=body_vel.clone(), body_angvel=body_angvel.clone(), local_rot=local,
-            hinge_pos=local_rot_to_hinges(local), hinge_vel=torch.zeros(b, local.shape[1] * 3 - 3),
-            contacts=torch.zeros(b, 2), contacts_smooth=torch.zeros(b, 2),
-        )
-        return cls(start, body_vel[:, 0, :2] - clip_start.body_vel[:, 0, :2], seconds, skeleton)
+        return cls(body_pos[:, 0].clone(), local_rotations(body_rot, skeleton.parents),
+                   body_vel[:, 0, :2] - clip_start.body_vel[:, 0, :2], seconds, skeleton)
 
     @property
     def settle(self) -> float:
@@ -103,10 +97,10 @@ class Transition:
         w = smoothstep(tau / self.seconds)
         if w >= 1.0:
             return ref
-        held_root = self.start.root_pos.clone()
+        held_root = self.start_root.clone()
         held_root[:, :2] += offset
         root = held_root + (ref.root_pos - held_root) * w
-        local = R.quat_slerp(self.start.local_rot, ref.local_rot, torch.tensor(w))
+        local = R.quat_slerp(self.start_local, ref.local_rot, torch.tensor(w))
         pos, rot = skeleton_fk(self.skeleton, root, local)
         held_vel = torch.zeros_like(ref.body_vel)
         held_vel[..., :2] = rate[:, None]
