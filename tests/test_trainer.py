@@ -1,26 +1,15 @@
 """Stage-1 trainer: resumable from its checkpoint and from a committed resume point."""
 
-import numpy as np
 import pytest
 import torch
+from trainer_fixtures import TINY, still_library
 
-from hetskills_runtime.motion.clip import MotionClip
-from hetskills_runtime.motion.library import MotionLibrary
-from hetskills_runtime.sim.model import SimModel
 from training.tracking_stage import TrackingTrainer, load_train_config
-
-TINY = {"num_envs": 2, "ppo.steps_per_env": 4, "ppo.minibatches": 2, "ppo.epochs": 1, "decoder.state_hidden": [16],
-        "decoder.controller_hidden": [16], "decoder.state_feature_dim": 16, "encoder.hidden": [16], "critic_hidden": [16]}
 
 
 @pytest.fixture(scope="module")
 def library():
-    n = 31
-    rot = np.zeros((n, 24, 4), np.float32)
-    rot[..., 0] = 1
-    pos = np.zeros((n, 3), np.float32)
-    pos[:, 2] = SimModel().standing_height
-    return MotionLibrary.from_clips([MotionClip(30.0, pos, rot, "still")])
+    return still_library()
 
 
 def test_resume_point_restores_weights_and_counters(library, tmp_path):

@@ -141,8 +141,9 @@ class TrackingTrainer:
         if cfg.torch_threads > 0:
             torch.set_num_threads(cfg.torch_threads)
         torch.manual_seed(cfg.seed)  # identical initial weights on every rank
-        if cfg.encoder.num_parts != cfg.decoder.num_parts:
-            raise ValueError(f"encoder.num_parts ({cfg.encoder.num_parts}) != decoder.num_parts ({cfg.decoder.num_parts})")
+        for key in ("num_parts", "latent_dim"):
+            if getattr(cfg.encoder, key) != getattr(cfg.decoder, key):
+                raise ValueError(f"encoder.{key} ({getattr(cfg.encoder, key)}) != decoder.{key} ({getattr(cfg.decoder, key)}); set both")
         if library is None:
             from hetskills_runtime.motion.build import default_library_dir
 
@@ -214,6 +215,7 @@ class TrackingTrainer:
             state = torch.load(path, map_location="cpu", weights_only=False)
         except Exception as exc:  # truncated or foreign file
             raise RuntimeError(f"{path}: cannot resume from this checkpoint ({exc})") from exc
+        self._check_same_networks(path, state.get("config", {}))
         self.policy.load_state_dict(state["policy"])
         self.critic.load_state_dict(state["critic"])
         if "policy_opt" in state:
@@ -226,6 +228,24 @@ class TrackingTrainer:
         self.iteration, self.samples, self.wall_time = state["iteration"], state["samples"], state["wall_time"]
         self._trim_metrics()
         return True
+
+    _NETWORK_KEYS = ("decoder", "encoder", "critic_hidden")
+
+    def _check_same_networks(self, path: Path, saved: dict) -> None:
+        """The checkpoint's networks must have this config's shapes (a part ablation is a fresh run)."""
+        mine = asdict(self.cfg)
+        diffs = []
+        for key in self._NETWORK_KEYS:
+            a, b = saved.get(key), mine[key]
+            if isinstance(a, dict) and isinstance(b, dict):
+                diffs += [f"{key}.{k}: checkpoint {a.get(k)!r}, config {b[k]!r}" for k in b if a.get(k) != b[k]]
+            elif a != b:
+                diffs.append(f"{key}: checkpoint {a!r}, config {b!r}")
+        if diffs:
+            raise ValueError(
+                f"{path}: its networks differ from the config's ({'; '.join(diffs)}); to train these networks from scratch, "
+                f"use a new out folder and --set resume_from="
+            )
 
     def _apply_config_learning_rates(self) -> None:
         """The config's rates win over the checkpoint's, except a policy rate the adaptive schedule owns."""

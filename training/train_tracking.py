@@ -43,8 +43,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     init_distributed()
-    trainer = TrackingTrainer(cfg)
-    resumed = trainer.resume()
+    try:
+        trainer = TrackingTrainer(cfg)  # ValueError: networks the config cannot build
+        resumed = trainer.resume()  # RuntimeError: an unreadable checkpoint; ValueError: other networks
+    except (ValueError, RuntimeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if trainer.rank == 0:
         print(f"{'resuming at iteration ' + str(trainer.iteration) if resumed else 'starting'}: {len(trainer.library)} clips, "
               f"{cfg.num_envs} envs x {trainer.world} ranks, out {cfg.out}", flush=True)
