@@ -64,8 +64,13 @@ def test_every_clip_is_tracked_to_its_end_and_the_moving_one_fails(policy, libra
         assert math.isclose(result.mpjpe_success_mm, stand.mpjpe_mm, rel_tol=1e-9)
     else:
         assert math.isnan(result.mpjpe_success_mm) and result.to_dict()["mpjpe_success_mm"] is None
+    # The reference walks away at 1.5 m/s and the untrained humanoid stays (or falls) where it was.
+    assert move.root_drift_mm > 200 > stand.root_drift_mm
+    if stand.success:
+        assert math.isclose(result.success_error_parts_mm["root_drift_mm"], stand.root_drift_mm, rel_tol=1e-9)
     d = result.to_dict()
     assert len(d["clips"]) == 2 and d["clips"][1]["clip_id"] == "move"
+    assert set(d["clips"][0]) >= {"root_relative_mm", "root_drift_mm", "root_height_mm"}
     assert result.worst()[0].clip_id == "move"
     assert result.table(worst=1).row_count == 1
 

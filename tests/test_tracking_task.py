@@ -9,7 +9,7 @@ from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.sim.gym_env import TrackingVectorEnv
 from hetskills_runtime.sim.model import SimModel
 from hetskills_runtime.sim.tasks.sampling import FailureRateSampler
-from hetskills_runtime.sim.tasks.tracking import TrackingConfig, TrackingTask
+from hetskills_runtime.sim.tasks.tracking import TrackingConfig, TrackingTask, tracking_error_parts
 
 
 def standing_clip(name="stand", seconds=1.5, fps=30.0, speed=0.0):
@@ -67,6 +67,18 @@ def test_clip_end_truncates(library):
     _, _, terminated, truncated, _ = task.step(task.reference(1).hinge_pos)
     _, _, terminated, truncated, _ = task.step(task.reference(1).hinge_pos)
     assert truncated.item() and not terminated.item()
+
+
+def test_error_parts_separate_the_root_offset_from_the_pose():
+    torch.manual_seed(0)
+    ref = torch.randn(3, 24, 3)
+    shift = torch.tensor([0.03, 0.04, -0.02])
+    offset, relative = tracking_error_parts(ref + shift, ref)
+    assert torch.allclose(offset, shift.expand(3, 3), atol=1e-6) and torch.allclose(relative, torch.zeros(3), atol=1e-6)
+    bent = ref.clone()
+    bent[:, 5] += torch.tensor([0.0, 0.0, 0.24])  # one body of 24 moved 0.24 m, the root kept
+    offset, relative = tracking_error_parts(bent, ref)
+    assert torch.allclose(offset, torch.zeros(3, 3)) and torch.allclose(relative, torch.full((3,), 0.01), atol=1e-6)
 
 
 def test_failure_rate_sampler_prefers_failing_clips():

@@ -6,6 +6,8 @@ body position error (mean over the 24 bodies of ``|sim - ref|``, global) exceeds
 ``failure_distance`` (0.5 m, the paper's criterion) at any frame, or when the simulation
 faults. MPJPE is the mean over frames of that error, in millimetres. ``frames`` counts the
 evaluated control steps (the reset frame itself is not scored): ``ceil(duration / dt)``.
+Each clip also says where its error comes from: the root-relative MPJPE (the pose, with
+the roots put together), the root's horizontal drift and its signed height offset.
 
 Clips are batched over ``num_envs`` environments; an environment that finishes a clip
 starts the next pending one, so results do not depend on ``num_envs`` (up to float
@@ -33,6 +35,7 @@ from skill_library.tracking import duplicate_first_frame
 from .tracking_stage import TrackingPolicy
 
 FAILURE_DISTANCE = 0.5  # m, mean body error (paper)
+ERROR_PARTS = ("root_relative_mm", "root_drift_mm", "root_height_mm")
 
 
 @dataclass
@@ -43,6 +46,9 @@ class ClipResult:
     mpjpe_mm: float
     max_error_m: float
     faulted: bool = False
+    root_relative_mm: float = float("nan")  # mean root-relative body error (the pose alone)
+    root_drift_mm: float = float("nan")  # mean horizontal distance of the root from its reference
+    root_height_mm: float = float("nan")  # mean signed root height offset (negative: lower than the reference)
 
 
 def _mean(values: list[float], weights: list[int]) -> float:
@@ -60,6 +66,8 @@ class TrackingEval:
     mpjpe_success_mm: float  # mean over all frames of the successful clips (nan when none)
     wall_time_s: float
     extra: dict = field(default_factory=dict)
+    # The successful clips' error in parts (frame-weighted means of the ClipResult fields of that name).
+    success_error_parts_mm: dict = field(default_factory=dict)
 
     @classmethod
     def from_clips(cls, split: str, steps: int, clips: list[ClipResult], wall_time_s: float, extra: dict | None = None) -> "TrackingEval":
@@ -71,6 +79,7 @@ class TrackingEval:
             mpjpe_mm=_mean([c.mpjpe_mm for c in clips], frames),
             mpjpe_success_mm=_mean([c.mpjpe_mm for c in ok], [c.frames for c in ok]),
             wall_time_s=wall_time_s, extra=dict(extra or {}),
+            success_error_parts_mm={k: _mean([getattr(c, k) for c in ok], [c.frames for c in ok]) for k in ERROR_PARTS},
         )
 
     def to_dict(self) -> dict:
@@ -93,17 +102,25 @@ class TrackingEval:
         from rich.table import Table
 
         shown = self.worst(worst)
-        table = Table(title=f"tracking, {self.split} split, {self.steps}-step: worst {len(shown)} of {len(self.clips)} clips", show_edge=False)
-        for col, justify in (("clip", "left"), ("frames", "right"), ("result", "left"), ("MPJPE mm", "right"), ("max err m", "right")):
+        table = Table(title=f"tracking, {self.split} split, {self.steps}-step: worst {len(shown)} of {len(self.clips)} clips",
+                      caption="pose: root-relative MPJPE; drift: the root's horizontal distance from its reference", show_edge=False)
+        columns = (("clip", "left"), ("frames", "right"), ("result", "left"), ("MPJPE mm", "right"), ("pose mm", "right"),
+                   ("drift mm", "right"), ("max err m", "right"))
+        for col, justify in columns:
             table.add_column(col, justify=justify)
         for c in shown:
             result = "[green]ok[/]" if c.success else ("[red]fault[/]" if c.faulted else "[red]fail[/]")
-            table.add_row(c.clip_id, str(c.frames), result, f"{c.mpjpe_mm:.0f}", f"{c.max_error_m:.3f}")
+            table.add_row(c.clip_id, str(c.frames), result, f"{c.mpjpe_mm:.0f}", f"{c.root_relative_mm:.0f}", f"{c.root_drift_mm:.0f}",
+                          f"{c.max_error_m:.3f}")
         return table
 
     def summary(self) -> str:
         ok = sum(c.success for c in self.clips)
         succ = "n/a" if not math.isfinite(self.mpjpe_success_mm) else f"{self.mpjpe_success_mm:.1f} mm"
+        parts = self.success_error_parts_mm
+        if math.isfinite(self.mpjpe_success_mm) and parts:
+            succ += (f": root-relative {parts['root_relative_mm']:.0f} mm, root drift {parts['root_drift_mm']:.0f} mm, "
+                     f"root height {parts['root_height_mm']:+.0f} mm")
         return (f"{self.split} split, {self.steps}-step inference: success {100 * self.success_rate:.1f}% ({ok}/{len(self.clips)} clips), "
                 f"MPJPE {self.mpjpe_mm:.1f} mm (successful clips {succ}); {self.wall_time_s:.1f} s")
 
@@ -162,20 +179,23 @@ def evaluate_tracking(
     pending = list(range(n_clips))  # a queue: an env that finishes its clip starts the next one
     slot = [-1] * n  # clip index each env is tracking, -1 when idle
     errors: list[list[float]] = [[] for _ in range(n)]
+    parts: list[list[tuple[float, float, float]]] = [[] for _ in range(n)]  # (root-relative, drift, height) in m
 
     def begin(envs: list[int]) -> Tensor:
         clips = [pending.pop(0) for _ in envs]
         for e, c in zip(envs, clips):
-            slot[e], errors[e] = c, []
+            slot[e], errors[e], parts[e] = c, [], []
         return task.reset(torch.tensor(envs), torch.tensor(clips), torch.zeros(len(envs))).flat()
 
     def finish(e: int, faulted: bool) -> None:
         err = np.asarray(errors[e], dtype=np.float64)
         bad = faulted or not np.isfinite(err).all()
         max_err = float(err.max()) if len(err) else 0.0
+        relative, drift, height = (np.asarray(parts[e], dtype=np.float64).reshape(-1, 3).mean(0) * 1000) if len(err) else (0.0,) * 3
         done_clips[slot[e]] = ClipResult(
             clip_id=library.ids[slot[e]], frames=len(err), success=not bad and max_err <= failure_distance,
             mpjpe_mm=float(err.mean() * 1000) if len(err) else 0.0, max_error_m=max_err, faulted=faulted,
+            root_relative_mm=float(relative), root_drift_mm=float(drift), root_height_mm=float(height),
         )
         slot[e] = -1
         if progress is not None:
@@ -187,6 +207,8 @@ def evaluate_tracking(
             o, _, _, _, info = task.step(_act(policy, obs, steps))
             obs = o.flat()
             err, fault = info["mean_body_error"].tolist(), info["faulted"].tolist()
+            offset = info["root_offset"]
+            frame_parts = torch.stack([info["root_relative_error"], offset[:, :2].norm(dim=-1), offset[:, 2]], -1).tolist()
             done = set(info["done_ids"].tolist()) if "done_ids" in info else set()
             restart = []
             for e in range(n):
@@ -196,6 +218,7 @@ def evaluate_tracking(
                     finish(e, True)
                 else:
                     errors[e].append(err[e])
+                    parts[e].append(frame_parts[e])
                     if e in done:  # truncated at the clip end (the task already reset it elsewhere)
                         finish(e, False)
                 if slot[e] < 0 and pending:

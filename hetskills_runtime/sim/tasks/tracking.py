@@ -57,6 +57,14 @@ def observation_dim(future_frames: int) -> int:
     return PROPRIO_DIM + future_frames * GOAL_FRAME_DIM + NUM_DOFS
 
 
+def tracking_error_parts(body_pos: Tensor, ref_body_pos: Tensor) -> tuple[Tensor, Tensor]:
+    """Where a body position error comes from: the root's offset from its reference (N, 3)
+    and the mean root-relative body error (N,), the pose with both roots put together."""
+    root_offset = body_pos[:, 0] - ref_body_pos[:, 0]
+    relative = (body_pos - body_pos[:, :1]) - (ref_body_pos - ref_body_pos[:, :1])
+    return root_offset, relative.norm(dim=-1).mean(-1)
+
+
 def _rows(state, index):
     """The same dataclass (MotionState or SimReadout) restricted to ``index``."""
     return type(state)(**{f.name: getattr(state, f.name)[index] for f in fields(state)})
@@ -154,7 +162,9 @@ class TrackingTask:
         )
         reward = torch.where(r.faulted, torch.zeros_like(reward), reward)
         done = terminated | truncated
-        info = {"reward_terms": terms, "faulted": r.faulted.clone(), "mean_body_error": mean_error, "clip": self.clip.clone()}
+        root_offset, relative_error = tracking_error_parts(r.body_pos, ref.body_pos)
+        info = {"reward_terms": terms, "faulted": r.faulted.clone(), "mean_body_error": mean_error, "clip": self.clip.clone(),
+                "root_offset": root_offset, "root_relative_error": relative_error}
         if done.any():
             ids = done.nonzero().flatten()
             info["final_observation"] = self._observation(_rows(r, ids), [_rows(f, ids) for f in refs[1:]], self.prev_action[ids])
