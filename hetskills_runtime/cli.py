@@ -105,7 +105,7 @@ def _print_build_summary(summary) -> None:
 
 @data_app.command("check")
 def data_check(library: Optional[Path] = LibraryOption) -> None:
-    """Retargeting quality per dataset: joint error, foot sliding, penetration, floating."""
+    """Retargeting quality per dataset: joint error, foot sliding, penetration, floating, heel lift."""
     import numpy as np
 
     from .motion.library import Manifest
@@ -125,7 +125,8 @@ def data_check(library: Optional[Path] = LibraryOption) -> None:
     if not groups:
         fail(f"{lib}: no retargeting records (only BVH and DeepMimic imports are retargeted)")
     table = Table(title="retargeting quality (cm)")
-    for col in ("dataset", "clips", "joint err mean", "p95", "target", "uniform-scale mean", "slide cm/frame", "penetration mean", "max", "floating mean"):
+    for col in ("dataset", "clips", "joint err mean", "p95", "target", "uniform-scale mean", "slide cm/frame", "penetration mean", "max", "floating mean",
+                "heel lift mean"):
         table.add_column(col, justify="right" if col != "dataset" else "left")
     ok = True
     for dataset, records in sorted(groups.items()):
@@ -137,6 +138,7 @@ def data_check(library: Optional[Path] = LibraryOption) -> None:
         table.add_row(
             dataset, str(q.clips), f"{q.mean_error_cm:.2f}", f"{q.p95_error_cm:.2f}", mark, f"{q.mean_error_uniform_cm:.2f}",
             f"{q.slide_cm_per_frame:.2f}", f"{q.penetration_mean_cm:.2f}", f"{q.penetration_max_cm:.2f}", f"{q.floating_mean_cm:.2f}",
+            f"{q.heel_lift_mean_cm:.2f}",
         )
     console.print(table)
     console.print(

@@ -69,6 +69,7 @@ def test_check_reports_each_dataset(built):
     result = runner.invoke(app, ["data", "check", "--library", str(library)], env={"COLUMNS": "200"})
     assert result.exit_code == 0, result.output
     assert "bandai-namco-1" in result.output and "deepmimic" in result.output and "ok" in result.output
+    assert "heel lift mean" in result.output
 
 
 def test_render_writes_an_mp4_and_unknown_ids_fail_cleanly(built, tmp_path):

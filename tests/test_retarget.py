@@ -10,7 +10,7 @@ from hetskills_runtime.character import rotations as R
 from hetskills_runtime.character.kinematics import skeleton_fk
 from hetskills_runtime.character.skeleton import BODY_NAMES, smpl_skeleton
 from hetskills_runtime.motion.presets import CMU, detect_preset, preset
-from hetskills_runtime.motion.quality import quality_record
+from hetskills_runtime.motion.quality import quality_record, summarize
 from hetskills_runtime.motion.retarget import JointMap, JointMapError, SourceMotion, retarget
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -97,3 +97,13 @@ def test_bandai_walk_meets_the_quality_targets():
     # Walking: both feet are planted part of the time and the planted sole sits on the floor.
     assert 0.2 < result.source_contacts.float().mean() < 0.8
     assert float(np.abs(record["planted_height"]).mean()) < 0.03
+    # A wholly planted foot is flat; without the flat-foot term its heel sits ~18 mm up.
+    assert 0.1 < result.source_flat_contacts.float().mean() and float(np.abs(record["heel_lift"]).mean()) < 0.003
+
+
+def test_heel_lift_summary_skips_records_built_before_it_was_measured():
+    base = {"error_proportioned": np.zeros(3), "error_uniform": np.zeros(3), "slide": np.zeros(2), "lowest_sole": np.zeros(3),
+            "planted_height": np.zeros(2)}
+    assert np.isnan(summarize("old", [base]).heel_lift_mean_cm)
+    q = summarize("mixed", [base, {**base, "heel_lift": np.array([0.01, 0.03])}])
+    assert q.clips == 2 and np.isclose(q.heel_lift_mean_cm, 2.0)

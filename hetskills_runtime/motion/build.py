@@ -25,7 +25,7 @@ from .retarget import JointMapError, RetargetConfig
 from .sources import SourceFile, discover, file_digest
 
 # Bump when importing or retargeting changes what a clip file contains.
-IMPORTER_VERSION = 2
+IMPORTER_VERSION = 3
 CLIP_DIR = "clips"
 
 

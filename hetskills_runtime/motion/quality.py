@@ -9,6 +9,8 @@ Definitions (what ``hetskills data check`` prints):
   which the source foot is planted (cm/frame).
 - penetration: depth of the lowest sole point below the floor, mean over frames and max.
 - floating: height of a planted foot's lowest sole point above the floor (mean).
+- heel lift: height of the heel box's lowest point above the toe box's, on frames where the
+  whole source foot (ankle and toe joints) is planted (mean; 0 is a flat foot).
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ def quality_record(result: RetargetResult, source: SourceMotion) -> dict[str, np
     lowest = torch.stack([z[:, 0:2].flatten(1).amin(-1), z[:, 2:4].flatten(1).amin(-1)], -1)  # (T, 2)
     centre = torch.stack([soles[:, 0:2].flatten(1, 2).mean(1), soles[:, 2:4].flatten(1, 2).mean(1)], 1)  # (T, 2, 3)
     planted = result.source_contacts
+    heel, toe = z[:, 0::2].flatten(2).amin(-1), z[:, 1::2].flatten(2).amin(-1)  # (T, 2); boxes L_Ankle, L_Toe, R_Ankle, R_Toe
     step = (centre[1:, :, :2] - centre[:-1, :, :2]).norm(dim=-1)
     both = planted[1:] & planted[:-1]
     all_pos = source.positions.to(smpl.dtype) * result.scale
@@ -50,6 +53,7 @@ def quality_record(result: RetargetResult, source: SourceMotion) -> dict[str, np
         "slide": step[both].numpy().astype(np.float32),
         "lowest_sole": lowest.min(-1).values.numpy().astype(np.float32),
         "planted_height": lowest[planted].numpy().astype(np.float32),
+        "heel_lift": (heel - toe)[result.source_flat_contacts].numpy().astype(np.float32),
         "source_positions": all_pos.numpy().astype(np.float32),
         "source_parents": np.asarray(source.parents, dtype=np.int32),
         "mapped_bodies": np.asarray(bodies, dtype=np.int32),
@@ -75,6 +79,7 @@ class DatasetQuality:
     penetration_mean_cm: float
     penetration_max_cm: float
     floating_mean_cm: float
+    heel_lift_mean_cm: float  # nan when no record has it (built before heel lift was measured)
 
 
 TARGET_MEAN_ERROR_CM = {"bandai-namco-1": 3.0, "bandai-namco-2-subset": 3.0, "deepmimic": 4.0, "cmu-sample": 4.0}
@@ -83,15 +88,17 @@ TARGET_PENETRATION_CM = 2.0
 
 def summarize(dataset: str, records: list[dict[str, np.ndarray]]) -> DatasetQuality:
     def cat(key: str) -> np.ndarray:
-        return np.concatenate([np.asarray(r[key], dtype=np.float64).ravel() for r in records])
+        return np.concatenate([np.asarray(r[key], dtype=np.float64).ravel() for r in records if key in r] or [np.zeros(0)])
 
     err, uni = cat("error_proportioned") * 100, cat("error_uniform") * 100
     slide = cat("slide") * 100
     lowest = cat("lowest_sole") * 100
     planted = cat("planted_height") * 100
     pen = np.maximum(-lowest, 0.0)
+    heel = cat("heel_lift") * 100
     return DatasetQuality(
         dataset, len(records), float(err.mean()), float(np.percentile(err, 95)), float(uni.mean()),
         float(slide.mean()) if slide.size else 0.0, float(pen.mean()), float(pen.max()),
         float(np.maximum(planted, 0).mean()) if planted.size else 0.0,
+        float(heel.mean()) if heel.size else float("nan"),
     )

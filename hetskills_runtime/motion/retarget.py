@@ -9,7 +9,8 @@ at once, the pelvis translation and the 24 local rotations (6D parameters) that
 2. then also orient every mapped body like its source joint, up to a constant per-joint
    offset calibrated from pass 1 (this carries twists that positions cannot see: wrists,
    head, feet), keep the soles on and above the floor where the source foot is planted,
-   and keep planted feet from sliding -- pass 2.
+   keep a wholly planted foot flat (heel and toe on one height) and keep planted feet from
+   sliding -- pass 2.
 
 A free vertical offset of the source lets the floor constraint and the position targets
 agree when the two skeletons' ankle heights differ. Rest poses need not match: nothing
@@ -88,6 +89,10 @@ class RetargetConfig:
     w_orientation: float = 0.005
     w_floor: float = 10.0
     w_contact: float = 1.0
+    # Heel and toe at one height where the whole source foot is planted. Without it a source
+    # whose toe joint sits lower under its ankle than SMPL's leaves the heel 1-2 cm up on every
+    # planted frame (Bandai Namco: 16 mm median), a stance the physics cannot hold.
+    w_flat: float = 10.0
     w_slide: float = 0.01
     w_smooth: float = 1e-3
     w_rest: float = 1e-4
@@ -105,6 +110,7 @@ class RetargetResult:
     smpl_rotations: Tensor  # (T, 24, 3, 3)
     lift: float  # metres added to the source's height to meet the floor
     source_contacts: Tensor  # (T, 2) planted flags of the source's left/right foot
+    source_flat_contacts: Tensor  # (T, 2) the whole source foot (ankle and toe joints) planted
     source_joint_names: list[str]  # the source joint of each mapped body
 
 
@@ -208,8 +214,9 @@ def _swing_initialisation(targets: Tensor, bodies: list[int], root_mat: Tensor, 
     return torch.stack(local, 1)
 
 
-def _source_contacts(targets: Tensor, bodies: list[int], fps: float, cfg: RetargetConfig) -> Tensor:
-    """(T, 2) planted flags of the source's left/right foot from its ankle/toe joints."""
+def _source_contacts(targets: Tensor, bodies: list[int], fps: float, cfg: RetargetConfig, whole_foot: bool = False) -> Tensor:
+    """(T, 2) planted flags of the source's left/right foot from its ankle/toe joints: either
+    joint planted (low and slow), or with ``whole_foot`` both (a foot without a toe joint: its ankle)."""
     col = {b: i for i, b in enumerate(bodies)}
     flags = []
     for side in ("L", "R"):
@@ -222,7 +229,8 @@ def _source_contacts(targets: Tensor, bodies: list[int], fps: float, cfg: Retarg
         v = torch.zeros_like(p[..., 0])
         v[1:] = (p[1:, :, :2] - p[:-1, :, :2]).norm(dim=-1) * fps
         v[0] = v[1] if len(v) > 1 else 0
-        flags.append((low & (v < cfg.contact_speed)).any(-1))
+        planted = low & (v < cfg.contact_speed)
+        flags.append(planted.all(-1) if whole_foot else planted.any(-1))
     return torch.stack(flags, -1)
 
 
@@ -295,6 +303,7 @@ def retarget(source: SourceMotion, jmap: JointMap, cfg: RetargetConfig | None = 
     root = targets[:, 0].clone().requires_grad_(True)
     lift = torch.zeros(1, dtype=dtype, requires_grad=True)  # vertical offset of the source
     cmask = _source_contacts(targets, bodies, source.fps, cfg).to(dtype)
+    flat_mask = _source_contacts(targets, bodies, source.fps, cfg, whole_foot=True).to(dtype)
     identity6 = R.quat_to_6d(torch.tensor([1.0, 0, 0, 0], dtype=dtype))
     orient_cols = [i for i, b in enumerate(bodies) if jmap.orient is None or BODY_NAMES[b] in jmap.orient]
     up = torch.tensor([0.0, 0.0, 1.0], dtype=dtype)
@@ -356,6 +365,8 @@ def retarget(source: SourceMotion, jmap: JointMap, cfg: RetargetConfig | None = 
         floor = (torch.relu(-z) ** 2).mean()
         lowest = torch.stack([z[:, 0:2].flatten(1).amin(-1), z[:, 2:4].flatten(1).amin(-1)], -1)  # (T, 2)
         contact = ((lowest**2) * cmask).sum() / cmask.sum().clamp_min(1.0)
+        heel, toe = z[:, 0::2].flatten(2).amin(-1), z[:, 1::2].flatten(2).amin(-1)  # (T, 2): boxes are L_Ankle, L_Toe, R_Ankle, R_Toe
+        flat = (((heel - toe) ** 2) * flat_mask).sum() / flat_mask.sum().clamp_min(1.0)
         vel = (soles[1:, ..., :2] - soles[:-1, ..., :2]).norm(dim=-1) * source.fps  # (T-1, 4, 4)
         per_foot = torch.stack([vel[:, 0:2].flatten(1).mean(-1), vel[:, 2:4].flatten(1).mean(-1)], -1)
         slide = ((per_foot**2) * both).sum() / both.sum().clamp_min(1.0)
@@ -364,6 +375,7 @@ def retarget(source: SourceMotion, jmap: JointMap, cfg: RetargetConfig | None = 
             + cfg.w_orientation * orient
             + cfg.w_floor * floor
             + cfg.w_contact * contact
+            + cfg.w_flat * flat
             + cfg.w_slide * slide
             + regularizers()
         )
@@ -375,7 +387,8 @@ def retarget(source: SourceMotion, jmap: JointMap, cfg: RetargetConfig | None = 
         pos, rot = fk()
         local = R.quat_positive_w(R.rot6d_to_quat(local6))
         clip = MotionClip(source.fps, root.numpy(), local.numpy(), source.name, source.path, dict(source.meta))
-        return RetargetResult(clip, scale, lifted(), bodies, pos, rot, float(lift), cmask.bool(), [source.joint_names[i] for i in src_idx])
+        return RetargetResult(clip, scale, lifted(), bodies, pos, rot, float(lift), cmask.bool(), flat_mask.bool(),
+                              [source.joint_names[i] for i in src_idx])
 
 
 __all__ = ["JointMap", "JointMapError", "RetargetConfig", "RetargetResult", "SourceMotion", "proportioned_targets", "retarget", "source_scale"]
