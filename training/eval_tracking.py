@@ -172,7 +172,7 @@ def evaluate_tracking(
     n = min(num_envs, n_clips)
     cfg = TrackingConfig(
         num_envs=n, backend=backend, future_frames=policy.encoder.config.future_frames, rsi_probability=0.0,
-        termination_distance=1e9, max_episode_seconds=1e9, sim=_sim_config(policy, sim),
+        termination_distance=1e9, max_episode_seconds=1e9, sim=_sim_config(policy, sim), error_parts=True,
     )
     task = TrackingTask(library, cfg)
     done_clips: dict[int, ClipResult] = {}

@@ -43,3 +43,10 @@ def foot_sole_heights(body_pos: torch.Tensor, body_rot: torch.Tensor) -> torch.T
     """(..., 2): lowest sole point of the left and right foot (foot and toe boxes)."""
     z = sole_points(body_pos, body_rot)[..., 2].amin(dim=-1)  # (..., 4 boxes)
     return torch.stack([z[..., 0:2].amin(-1), z[..., 2:4].amin(-1)], dim=-1)
+
+
+def heel_and_toe_heights(sole_z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Lowest point (..., 2 feet) of each foot's heel (ankle) box and of its toe box, from the
+    sole corner heights (..., 4 boxes, 4 corners) of :func:`sole_points`."""
+    box = sole_z.amin(-1)
+    return box[..., 0::2], box[..., 1::2]

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .foot import sole_points_matrix
+from .foot import heel_and_toe_heights, sole_points_matrix
 from .retarget import RetargetResult, SourceMotion
 
 RECORD_DIR = "retarget"
@@ -41,7 +41,7 @@ def quality_record(result: RetargetResult, source: SourceMotion) -> dict[str, np
     lowest = torch.stack([z[:, 0:2].flatten(1).amin(-1), z[:, 2:4].flatten(1).amin(-1)], -1)  # (T, 2)
     centre = torch.stack([soles[:, 0:2].flatten(1, 2).mean(1), soles[:, 2:4].flatten(1, 2).mean(1)], 1)  # (T, 2, 3)
     planted = result.source_contacts
-    heel, toe = z[:, 0::2].flatten(2).amin(-1), z[:, 1::2].flatten(2).amin(-1)  # (T, 2); boxes L_Ankle, L_Toe, R_Ankle, R_Toe
+    heel, toe = heel_and_toe_heights(z)  # (T, 2) each
     step = (centre[1:, :, :2] - centre[:-1, :, :2]).norm(dim=-1)
     both = planted[1:] & planted[:-1]
     all_pos = source.positions.to(smpl.dtype) * result.scale

@@ -29,7 +29,7 @@ from ..character import rotations as R
 from ..character.kinematics import forward_kinematics_matrix
 from ..character.skeleton import BODY_NAMES, Skeleton, body_index, smpl_skeleton
 from .clip import MotionClip
-from .foot import sole_points_matrix
+from .foot import heel_and_toe_heights, sole_points_matrix
 
 
 @dataclass
@@ -365,7 +365,7 @@ def retarget(source: SourceMotion, jmap: JointMap, cfg: RetargetConfig | None = 
         floor = (torch.relu(-z) ** 2).mean()
         lowest = torch.stack([z[:, 0:2].flatten(1).amin(-1), z[:, 2:4].flatten(1).amin(-1)], -1)  # (T, 2)
         contact = ((lowest**2) * cmask).sum() / cmask.sum().clamp_min(1.0)
-        heel, toe = z[:, 0::2].flatten(2).amin(-1), z[:, 1::2].flatten(2).amin(-1)  # (T, 2): boxes are L_Ankle, L_Toe, R_Ankle, R_Toe
+        heel, toe = heel_and_toe_heights(z)  # (T, 2) each
         flat = (((heel - toe) ** 2) * flat_mask).sum() / flat_mask.sum().clamp_min(1.0)
         vel = (soles[1:, ..., :2] - soles[:-1, ..., :2]).norm(dim=-1) * source.fps  # (T-1, 4, 4)
         per_foot = torch.stack([vel[:, 0:2].flatten(1).mean(-1), vel[:, 2:4].flatten(1).mean(-1)], -1)

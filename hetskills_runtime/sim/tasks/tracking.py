@@ -38,6 +38,8 @@ class TrackingConfig:
     termination_distance: float = 0.5  # m, any body
     max_episode_seconds: float = 10.0
     init_height_offset: float = 0.01  # m, lifts the reference start a little off the floor
+    # Also put the root offset and root-relative error in ``step``'s info (evaluation; training does not read them).
+    error_parts: bool = False
     sim: SimConfig = field(default_factory=SimConfig)
     reward: TrackingRewardConfig = field(default_factory=TrackingRewardConfig)
     seed: int = 0
@@ -162,9 +164,9 @@ class TrackingTask:
         )
         reward = torch.where(r.faulted, torch.zeros_like(reward), reward)
         done = terminated | truncated
-        root_offset, relative_error = tracking_error_parts(r.body_pos, ref.body_pos)
-        info = {"reward_terms": terms, "faulted": r.faulted.clone(), "mean_body_error": mean_error, "clip": self.clip.clone(),
-                "root_offset": root_offset, "root_relative_error": relative_error}
+        info = {"reward_terms": terms, "faulted": r.faulted.clone(), "mean_body_error": mean_error, "clip": self.clip.clone()}
+        if self.cfg.error_parts:
+            info["root_offset"], info["root_relative_error"] = tracking_error_parts(r.body_pos, ref.body_pos)
         if done.any():
             ids = done.nonzero().flatten()
             info["final_observation"] = self._observation(_rows(r, ids), [_rows(f, ids) for f in refs[1:]], self.prev_action[ids])
