@@ -41,8 +41,14 @@ def sole_points_matrix(body_pos: torch.Tensor, body_mat: torch.Tensor) -> torch.
 
 def foot_sole_heights(body_pos: torch.Tensor, body_rot: torch.Tensor) -> torch.Tensor:
     """(..., 2): lowest sole point of the left and right foot (foot and toe boxes)."""
-    z = sole_points(body_pos, body_rot)[..., 2].amin(dim=-1)  # (..., 4 boxes)
-    return torch.stack([z[..., 0:2].amin(-1), z[..., 2:4].amin(-1)], dim=-1)
+    return lowest_sole_heights(sole_points(body_pos, body_rot)[..., 2])
+
+
+def lowest_sole_heights(sole_z: torch.Tensor) -> torch.Tensor:
+    """(..., 2): lowest point of each foot (heel and toe box) from the sole corner heights
+    (..., 4 boxes, 4 corners) of :func:`sole_points`."""
+    heel, toe = heel_and_toe_heights(sole_z)
+    return torch.minimum(heel, toe)
 
 
 def heel_and_toe_heights(sole_z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -38,10 +38,10 @@ def quality_record(result: RetargetResult, source: SourceMotion) -> dict[str, np
     err_uni = (smpl - uniform).norm(dim=-1)
     soles = sole_points_matrix(result.smpl_positions, result.smpl_rotations)  # (T, 4, 4, 3)
     z = soles[..., 2]
-    lowest = torch.stack([z[:, 0:2].flatten(1).amin(-1), z[:, 2:4].flatten(1).amin(-1)], -1)  # (T, 2)
     centre = torch.stack([soles[:, 0:2].flatten(1, 2).mean(1), soles[:, 2:4].flatten(1, 2).mean(1)], 1)  # (T, 2, 3)
     planted = result.source_contacts
     heel, toe = heel_and_toe_heights(z)  # (T, 2) each
+    lowest = torch.minimum(heel, toe)
     step = (centre[1:, :, :2] - centre[:-1, :, :2]).norm(dim=-1)
     both = planted[1:] & planted[:-1]
     all_pos = source.positions.to(smpl.dtype) * result.scale

@@ -29,7 +29,7 @@ from ..character import rotations as R
 from ..character.kinematics import forward_kinematics_matrix
 from ..character.skeleton import BODY_NAMES, Skeleton, body_index, smpl_skeleton
 from .clip import MotionClip
-from .foot import heel_and_toe_heights, sole_points_matrix
+from .foot import heel_and_toe_heights, lowest_sole_heights, sole_points_matrix
 
 
 @dataclass
@@ -341,7 +341,7 @@ def retarget(source: SourceMotion, jmap: JointMap, cfg: RetargetConfig | None = 
         with torch.no_grad():
             pos, rot = fk()
             z = sole_points_matrix(pos, rot)[..., 2]
-            lowest = torch.stack([z[:, 0:2].flatten(1).amin(-1), z[:, 2:4].flatten(1).amin(-1)], -1)
+            lowest = lowest_sole_heights(z)
             planted = lowest[cmask.bool()]
             delta = planted.median() if planted.numel() else lowest.min()
             root[:, 2].sub_(delta)
@@ -363,9 +363,8 @@ def retarget(source: SourceMotion, jmap: JointMap, cfg: RetargetConfig | None = 
         soles = sole_points_matrix(pos, rot)  # (T, 4 boxes, 4 corners, 3)
         z = soles[..., 2]
         floor = (torch.relu(-z) ** 2).mean()
-        lowest = torch.stack([z[:, 0:2].flatten(1).amin(-1), z[:, 2:4].flatten(1).amin(-1)], -1)  # (T, 2)
-        contact = ((lowest**2) * cmask).sum() / cmask.sum().clamp_min(1.0)
         heel, toe = heel_and_toe_heights(z)  # (T, 2) each
+        contact = ((torch.minimum(heel, toe) ** 2) * cmask).sum() / cmask.sum().clamp_min(1.0)
         flat = (((heel - toe) ** 2) * flat_mask).sum() / flat_mask.sum().clamp_min(1.0)
         vel = (soles[1:, ..., :2] - soles[:-1, ..., :2]).norm(dim=-1) * source.fps  # (T-1, 4, 4)
         per_foot = torch.stack([vel[:, 0:2].flatten(1).mean(-1), vel[:, 2:4].flatten(1).mean(-1)], -1)
