@@ -263,6 +263,7 @@ def eval_tracking(
     num_envs: int = typer.Option(32, "--num-envs", min=1, help="clips tracked in parallel"),
     json_out: Optional[Path] = typer.Option(None, "--json", help="write the full result (every clip) as JSON here"),
     worst: int = typer.Option(20, "--worst", min=0, help="clips shown in the table, worst first"),
+    by: Optional[list[str]] = typer.Option(None, "--by", help="also a success table per dataset or per content (kind of motion); repeatable"),
     record: bool = typer.Option(False, "--record", help="store the summary in the evaluated tracking manifest (metrics.<split>_<steps>step)"),
 ) -> None:
     """Track every clip of a split from its first frame (deterministic): success rate (mean body
@@ -270,12 +271,16 @@ def eval_tracking(
     import json
 
     from .motion.library import MotionLibrary
-    from training.eval_tracking import evaluate_tracking
+    from training.eval_tracking import GROUP_KEYS, evaluate_tracking
 
     if split not in ("train", "test"):
         fail(f"--split must be train or test, got '{split}'")
     if steps not in (1, 2):
         fail(f"--steps must be 1 or 2, got {steps}")
+    by = by or []
+    for key in by:
+        if key not in GROUP_KEYS:
+            fail(f"--by must be one of {', '.join(GROUP_KEYS)}, got '{key}'")
     if record and checkpoint is not None:
         fail("--record stores the metrics in a skill folder's tracking manifest; it does not apply to --checkpoint")
     policy, source = _tracking_policy(skills, checkpoint)
@@ -292,7 +297,10 @@ def eval_tracking(
                                        progress=lambda done, total: bar.update(task, completed=done))
         except ValueError as exc:
             fail(str(exc))
-    console.print(result.table(worst))
+    if worst:
+        console.print(result.table(worst))
+    for key in by:
+        console.print(result.group_table(key))
     console.print(result.summary(), highlight=False)
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)

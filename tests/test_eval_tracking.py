@@ -13,7 +13,7 @@ from hetskills_runtime.motion.clip import MotionClip
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.sim.model import SimConfig, SimModel
 from skill_library.tracking import TrackingEncoder, TrackingEncoderConfig
-from training.eval_tracking import evaluate_tracking, track_clip
+from training.eval_tracking import ClipResult, TrackingEval, evaluate_tracking, track_clip
 from training.tracking_stage import TrackingPolicy
 
 FPS = 30.0
@@ -73,6 +73,30 @@ def test_every_clip_is_tracked_to_its_end_and_the_moving_one_fails(policy, libra
     assert set(d["clips"][0]) >= {"root_relative_mm", "root_drift_mm", "root_height_mm"}
     assert result.worst()[0].clip_id == "move"
     assert result.table(worst=1).row_count == 1
+    assert {(c.dataset, c.content) for c in result.clips} == {("memory", "")}  # an in-memory library has no tags
+
+
+def _result(clip_id: str, dataset: str, content: str, success: bool, mpjpe: float, frames: int = 10) -> ClipResult:
+    return ClipResult(clip_id, frames, success, mpjpe, 0.1 if success else 0.9, dataset=dataset, content=content)
+
+
+def test_groups_count_successes_per_dataset_and_content_worst_first():
+    result = TrackingEval.from_clips("test", 2, [
+        _result("bn_walk_1", "bn", "walk", True, 50.0, frames=10),
+        _result("bn_walk_2", "bn", "walk", True, 80.0, frames=30),
+        _result("bn_run_1", "bn", "run", False, 900.0),
+        _result("bn_run_2", "bn", "run", True, 60.0),
+        _result("dm_flip", "dm", "backflip", False, 700.0),
+    ], wall_time_s=1.0)
+    by_content = result.groups("content")
+    assert [(g.name, g.clips, g.successes) for g in by_content] == [("backflip", 1, 0), ("run", 2, 1), ("walk", 2, 2)]
+    assert by_content[1].failed == ["bn_run_1"] and by_content[1].success_rate == 0.5
+    assert math.isclose(by_content[2].mpjpe_success_mm, (50 * 10 + 80 * 30) / 40)  # frame-weighted, successful clips only
+    assert math.isnan(by_content[0].mpjpe_success_mm)
+    assert [(g.name, g.clips, g.successes) for g in result.groups("dataset")] == [("dm", 1, 0), ("bn", 4, 3)]
+    assert result.group_table("dataset").row_count == 2
+    with pytest.raises(ValueError, match="dataset, content"):
+        result.groups("style")
 
 
 def test_results_do_not_depend_on_the_number_of_envs_and_match_a_single_run(policy, library):
@@ -90,6 +114,11 @@ def test_eval_cli_with_a_missing_checkpoint_says_so_in_one_line(tmp_path):
     assert result.exit_code == 2
     lines = [line for line in result.output.splitlines() if line.strip()]
     assert len(lines) == 1 and "checkpoint" in lines[0] and "Traceback" not in result.output
+
+
+def test_eval_cli_rejects_an_unknown_grouping_before_loading_anything(tmp_path):
+    result = CliRunner().invoke(app, ["eval", "tracking", "--by", "style", "--checkpoint", str(tmp_path / "nope.pt")])
+    assert result.exit_code == 2 and "--by must be one of dataset, content, got 'style'" in result.output
 
 
 def test_track_cli_with_missing_skills_exits_2(tmp_path):

@@ -49,6 +49,26 @@ class ClipResult:
     root_relative_mm: float = float("nan")  # mean root-relative body error (the pose alone)
     root_drift_mm: float = float("nan")  # mean horizontal distance of the root from its reference
     root_height_mm: float = float("nan")  # mean signed root height offset (negative: lower than the reference)
+    dataset: str = ""  # the library entry's dataset and content tag (what `TrackingEval.groups` groups by)
+    content: str = ""
+
+
+GROUP_KEYS = ("dataset", "content")
+
+
+@dataclass
+class GroupResult:
+    """The clips of one dataset or one kind of motion (content tag)."""
+
+    name: str
+    clips: int
+    successes: int
+    mpjpe_success_mm: float  # frame-weighted over the group's successful clips (nan when none)
+    failed: list[str]
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.clips
 
 
 def _mean(values: list[float], weights: list[int]) -> float:
@@ -93,6 +113,32 @@ class TrackingEval:
             return x
 
         return clean(asdict(self))
+
+    def groups(self, key: str) -> list[GroupResult]:
+        """Success per ``key`` ("dataset" or "content"), lowest success rate first."""
+        if key not in GROUP_KEYS:
+            raise ValueError(f"groups by one of {', '.join(GROUP_KEYS)}, got '{key}'")
+        members: dict[str, list[ClipResult]] = {}
+        for c in self.clips:
+            members.setdefault(getattr(c, key) or "(none)", []).append(c)
+        out = []
+        for name, clips in members.items():
+            ok = [c for c in clips if c.success]
+            out.append(GroupResult(name, len(clips), len(ok), _mean([c.mpjpe_mm for c in ok], [c.frames for c in ok]),
+                                   [c.clip_id for c in clips if not c.success]))
+        return sorted(out, key=lambda g: (g.success_rate, -g.clips, g.name))
+
+    def group_table(self, key: str):
+        from rich.table import Table
+
+        table = Table(title=f"tracking, {self.split} split, {self.steps}-step: success per {key}", show_edge=False)
+        for col, justify in ((key, "left"), ("clips", "right"), ("success", "right"), ("MPJPE ok mm", "right"), ("failed", "left")):
+            table.add_column(col, justify=justify)
+        for g in self.groups(key):
+            shown = ", ".join(g.failed[:3]) + (f" +{len(g.failed) - 3}" if len(g.failed) > 3 else "")
+            mpjpe = f"{g.mpjpe_success_mm:.0f}" if math.isfinite(g.mpjpe_success_mm) else "-"
+            table.add_row(g.name, str(g.clips), f"{g.successes} ({100 * g.success_rate:.0f}%)", mpjpe, shown)
+        return table
 
     def worst(self, n: int | None = None) -> list[ClipResult]:
         ranked = sorted(self.clips, key=lambda c: (-c.max_error_m, c.clip_id))
@@ -196,6 +242,7 @@ def evaluate_tracking(
             clip_id=library.ids[slot[e]], frames=len(err), success=not bad and max_err <= failure_distance,
             mpjpe_mm=float(err.mean() * 1000) if len(err) else 0.0, max_error_m=max_err, faulted=faulted,
             root_relative_mm=float(relative), root_drift_mm=float(drift), root_height_mm=float(height),
+            dataset=library.entries[slot[e]].dataset, content=library.entries[slot[e]].tags.get("content", ""),
         )
         slot[e] = -1
         if progress is not None:
