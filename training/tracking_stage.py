@@ -18,6 +18,8 @@ from __future__ import annotations
 import json
 import os
 import platform
+import signal
+import threading
 import time
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
@@ -340,7 +342,28 @@ class TrackingTrainer:
         self.samples += len(data) * self.world
         return float(loss.detach())
 
+    def request_stop(self) -> None:
+        """Ends :meth:`train` after the iteration in progress, with a checkpoint (what the first
+        SIGINT or SIGTERM does while training)."""
+        self.stop_requested = True
+
+    def _stop_agreed(self) -> bool:
+        """Whether any rank was asked to stop: every rank leaves the loop at the same iteration."""
+        stop = bool(getattr(self, "stop_requested", False))
+        if dist.is_available() and dist.is_initialized():
+            flag = torch.tensor([float(stop)], device="cuda" if dist.get_backend() == "nccl" else "cpu")
+            dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+            stop = bool(flag.item())
+        return stop
+
     def train(self, iterations: int | None = None, log=None) -> dict:
+        """Runs PPO iterations up to ``iterations`` in all (default: the config's); returns the
+        last iteration's statistics, with ``stopped: True`` when a stop request ended it early."""
+        self.stop_requested = False
+        with _stop_on_signals(self):
+            return self._train(iterations, log)
+
+    def _train(self, iterations: int | None, log) -> dict:
         total = iterations if iterations is not None else self.cfg.iterations
         if self.iteration == 0 and self.cfg.warmstart_env_steps > 0:
             self.warm_start(log)
@@ -376,6 +399,9 @@ class TrackingTrainer:
                 self._log(stats)
                 if log:
                     log(stats)
+            if self._stop_agreed():
+                stats["stopped"] = True
+                break
             if time.time() - last_save > 60 * self.cfg.checkpoint_minutes:
                 self.save()
                 last_save = time.time()
@@ -394,6 +420,28 @@ class TrackingTrainer:
                          "machine": f"{platform.machine()} x{os.cpu_count()} ({platform.node()})", "ranks": self.world,
                          "device": self.cfg.device, "seed": self.cfg.seed, "config": asdict(self.cfg)},
         }
+
+
+@contextmanager
+def _stop_on_signals(trainer: TrackingTrainer):
+    """SIGINT/SIGTERM once: finish the iteration, checkpoint, return. Twice: stop at once (the
+    checkpoint on disk is then the last periodic one)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        if trainer.stop_requested:
+            raise KeyboardInterrupt
+        trainer.request_stop()
+        print(f"{signal.Signals(signum).name}: stopping after this iteration (again to stop now)", flush=True)
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 def load_train_config(path: str | Path | None, overrides: dict | None = None) -> TrackingTrainConfig:

@@ -4,6 +4,8 @@
     torchrun --nproc_per_node 2 -m training.train_tracking --config ... [--set backend=mujoco_warp]
 
 ``--export DIR`` writes the safetensors skill files (shared_decoder, tracking) at the end.
+On a terminal it shows a live panel, else one line per iteration. Ctrl-C (or SIGTERM) once
+finishes the iteration and writes the checkpoint; a second time stops at once.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ def parse_overrides(items: list[str]) -> dict:
 def main(argv: list[str] | None = None) -> int:
     import torch.distributed as dist
 
+    from .progress import TrainingDisplay
     from .tracking_stage import TrackingTrainer, init_distributed, load_train_config
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -53,14 +56,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{'resuming at iteration ' + str(trainer.iteration) if resumed else 'starting'}: {len(trainer.library)} clips, "
               f"{cfg.num_envs} envs x {trainer.world} ranks, out {cfg.out}", flush=True)
 
-    def log(stats: dict) -> None:
-        if "warmstart_epoch" in stats:
-            print(f"warm start epoch {stats['warmstart_epoch']}: bc_mse={stats['bc_mse']:.4g}", flush=True)
-            return
-        keys = ("iteration", "samples", "samples_per_s", "mean_reward", "episode_length", "failure_rate", "value_loss", "approx_kl")
-        print("  ".join(f"{k}={stats[k]:.4g}" if isinstance(stats.get(k), float) else f"{k}={stats.get(k)}" for k in keys if k in stats), flush=True)
-
-    trainer.train(args.iterations, log=log)
+    total = args.iterations if args.iterations is not None else cfg.iterations
+    if trainer.rank == 0:
+        with TrainingDisplay(total, start=trainer.iteration, title="stage 1 PPO") as display:
+            stats = trainer.train(args.iterations, log=display.update)
+    else:
+        stats = trainer.train(args.iterations)
+    if stats.get("stopped") and trainer.rank == 0:
+        print(f"stopped at iteration {trainer.iteration}; checkpoint {trainer.checkpoint_path}", flush=True)
     if args.params_out:
         import torch
 
