@@ -69,3 +69,18 @@ def test_update_threads_apply_to_the_update_only(library, tmp_path, monkeypatch)
     trainer.train(2)
     assert seen == [2, 2]
     assert torch.get_num_threads() == 1  # collection (and whatever runs after) keeps torch_threads
+
+
+def test_episode_reward_counts_the_episodes_own_rewards_not_the_truncation_bootstrap(library, tmp_path):
+    """Truncated episodes add gamma * V(final state) to their last stored reward (GAE needs it);
+    the logged episode reward must not: with a critic that says 100 everywhere, it would be > 99."""
+    trainer = TrackingTrainer(load_train_config(None, {**TINY, "out": str(tmp_path / "run"), "max_episode_seconds": 0.1,
+                                                       "termination_distance": 1e9, "rsi_probability": 0.0}), library)
+    with torch.no_grad():
+        trainer.critic.net[-1].bias.fill_(100.0)
+    stats = trainer.train(1)
+    assert stats["failure_rate"] == 0.0  # every episode was truncated (0.1 s), none terminated
+    per_step_max = sum(w for k, w in vars(trainer.cfg.reward).items() if k.startswith("w_") and w > 0)
+    assert stats["episode_length"] >= 2
+    assert 0 < stats["episode_reward"] <= per_step_max * stats["episode_length"]
+    assert trainer.storage.rewards.max() > 99  # the stored (bootstrapped) reward still has it

@@ -279,8 +279,8 @@ class TrackingTrainer:
             log_prob = gaussian_log_prob(action, mean, cfg.action_log_std)
             value = self.critic(obs)
             prev_z = torch.where(self.has_prev[:, None] > 0, self.prev_z, z)
-            next_obs, reward, terminated, truncated, info = task.step(action)
-            reward = reward.clone()
+            next_obs, task_reward, terminated, truncated, info = task.step(action)
+            reward = task_reward.clone()
             if truncated.any():  # bootstrap from the value of the state the episode was cut at
                 ids = info["done_ids"]
                 final = info["final_observation"].flat()
@@ -291,7 +291,7 @@ class TrackingTrainer:
             self.prev_z = z
             self.has_prev = (~done).float()
             obs = next_obs.flat()
-            self._track_episodes(reward, terminated, truncated)
+            self._track_episodes(task_reward, terminated, truncated)  # the episode's own rewards, not the bootstrap
         self.obs = obs
         storage.compute_returns(self.critic(obs), cfg.gamma, cfg.gae_lambda)
         self.samples += cfg.steps_per_env * self.cfg.num_envs * self.world
