@@ -140,6 +140,7 @@ class TrackingTrainer:
     def __init__(self, cfg: TrackingTrainConfig, library: MotionLibrary | None = None):
         self.cfg = cfg
         self.rank, self.world = _rank_world()
+        self.stop_requested = False  # set by request_stop (a signal while training)
         if cfg.torch_threads > 0:
             torch.set_num_threads(cfg.torch_threads)
         torch.manual_seed(cfg.seed)  # identical initial weights on every rank
@@ -349,7 +350,7 @@ class TrackingTrainer:
 
     def _stop_agreed(self) -> bool:
         """Whether any rank was asked to stop: every rank leaves the loop at the same iteration."""
-        stop = bool(getattr(self, "stop_requested", False))
+        stop = self.stop_requested
         if dist.is_available() and dist.is_initialized():
             flag = torch.tensor([float(stop)], device="cuda" if dist.get_backend() == "nccl" else "cpu")
             dist.all_reduce(flag, op=dist.ReduceOp.MAX)
