@@ -255,7 +255,8 @@ def _tracking_policy(skills: Optional[Path], checkpoint: Optional[Path]):
 
 @eval_app.command("tracking")
 def eval_tracking(
-    split: str = typer.Option("test", "--split", help="train or test"),
+    split: Optional[str] = typer.Option(None, "--split", help="train or test [default: test, or every --clip's split]"),
+    clip: Optional[list[str]] = typer.Option(None, "--clip", help="evaluate only this clip (repeatable)"),
     steps: int = typer.Option(2, "--steps", help="future frames the policy sees: 1 (first frame duplicated) or 2"),
     skills: Optional[Path] = SkillsOption,
     checkpoint: Optional[Path] = CheckpointOption,
@@ -265,6 +266,8 @@ def eval_tracking(
     worst: int = typer.Option(20, "--worst", min=0, help="clips shown in the table, worst first"),
     by: Optional[list[str]] = typer.Option(None, "--by", help="also a success table per dataset or per content (kind of motion); repeatable"),
     record: bool = typer.Option(False, "--record", help="store the summary in the evaluated tracking manifest (metrics.<split>_<steps>step)"),
+    action_noise: float = typer.Option(0.0, "--action-noise", min=0.0, help="Gaussian noise (rad) on every PD target: a robustness probe (training uses 0.055)"),
+    seed: int = typer.Option(0, "--seed", help="seed of --action-noise"),
 ) -> None:
     """Track every clip of a split from its first frame (deterministic): success rate (mean body
     error never above 0.5 m) and MPJPE."""
@@ -273,7 +276,7 @@ def eval_tracking(
     from .motion.library import MotionLibrary
     from training.eval_tracking import GROUP_KEYS, evaluate_tracking
 
-    if split not in ("train", "test"):
+    if split is not None and split not in ("train", "test"):
         fail(f"--split must be train or test, got '{split}'")
     if steps not in (1, 2):
         fail(f"--steps must be 1 or 2, got {steps}")
@@ -283,17 +286,29 @@ def eval_tracking(
             fail(f"--by must be one of {', '.join(GROUP_KEYS)}, got '{key}'")
     if record and checkpoint is not None:
         fail("--record stores the metrics in a skill folder's tracking manifest; it does not apply to --checkpoint")
+    if record and (clip or action_noise):
+        fail("--record stores a whole split's deterministic metrics; it does not apply with --clip or --action-noise")
     policy, source = _tracking_policy(skills, checkpoint)
     try:
-        lib = MotionLibrary(_library_dir(library), split=split)
+        if clip:
+            lib = MotionLibrary(_library_dir(library), clip_ids=list(dict.fromkeys(clip)))
+            outside = [e for e in lib.entries if split is not None and e.split != split]
+            if outside:
+                fail(f"--clip {outside[0].id} is in the {outside[0].split} split, not {split}")
+        else:
+            split = split or "test"
+            lib = MotionLibrary(_library_dir(library), split=split)
+    except KeyError as exc:
+        fail(str(exc.args[0]) if exc.args else str(exc))
     except (FileNotFoundError, ValueError) as exc:
         fail(str(exc))
-    console.print(f"evaluating {source} on {len(lib)} {split} clips ({steps}-step, {min(num_envs, len(lib))} envs)", highlight=False)
+    noise = f", action noise {action_noise} rad, seed {seed}" if action_noise else ""
+    console.print(f"evaluating {source} on {len(lib)} {split or 'selected'} clips ({steps}-step, {min(num_envs, len(lib))} envs{noise})", highlight=False)
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
     with Progress(*columns, console=console, transient=True) as bar:
         task = bar.add_task("clips", total=len(lib))
         try:
-            result = evaluate_tracking(policy, lib, steps=steps, num_envs=num_envs, split=split,
+            result = evaluate_tracking(policy, lib, steps=steps, num_envs=num_envs, split=split, action_noise=action_noise, seed=seed,
                                        progress=lambda done, total: bar.update(task, completed=done))
         except ValueError as exc:
             fail(str(exc))

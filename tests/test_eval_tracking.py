@@ -125,3 +125,54 @@ def test_track_cli_with_missing_skills_exits_2(tmp_path):
     result = CliRunner().invoke(app, ["track", "some_clip", "--out", str(tmp_path / "run.mp4"), "--skills", str(tmp_path)])
     assert result.exit_code == 2
     assert len([line for line in result.output.splitlines() if line.strip()]) == 1
+
+
+def test_action_noise_is_seeded_and_changes_the_rollout(policy, library):
+    clean = evaluate_tracking(policy, library, num_envs=2)
+    noisy = evaluate_tracking(policy, library, num_envs=2, action_noise=0.05, seed=3)
+    again = evaluate_tracking(policy, library, num_envs=2, action_noise=0.05, seed=3)
+    other = evaluate_tracking(policy, library, num_envs=2, action_noise=0.05, seed=4)
+    stand = [r.clips[0].mpjpe_mm for r in (clean, noisy, again, other)]
+    assert stand[1] == stand[2] and stand[1] != stand[0] and stand[1] != stand[3]
+    assert noisy.extra["action_noise"] == 0.05 and noisy.extra["seed"] == 3 and "action_noise" not in clean.extra
+    with pytest.raises(ValueError, match="action_noise must be a finite standard deviation >= 0, got -0.1"):
+        evaluate_tracking(policy, library, action_noise=-0.1)
+
+
+@pytest.fixture(scope="module")
+def library_folder(tmp_path_factory):
+    """A two-clip library folder (one train, one test clip) and a trainer checkpoint next to it."""
+    from hetskills_runtime.motion.library import ClipEntry, Manifest
+    from trainer_fixtures import TINY
+    from training.tracking_stage import TrackingTrainer, load_train_config
+
+    folder = tmp_path_factory.mktemp("lib")
+    (folder / "clips").mkdir()
+    entries = []
+    for name, split in (("stand", "train"), ("move", "test")):
+        c = clip(name, 1.0, speed=0.0 if name == "stand" else 1.5)
+        c.save(folder / "clips" / f"{name}.npz")
+        entries.append(ClipEntry(id=name, file=f"clips/{name}.npz", source="test", dataset="test", duration=c.duration,
+                                 num_frames=c.num_frames, fps=FPS, split=split))
+    Manifest(clips=entries).write(folder)
+    trainer = TrackingTrainer(load_train_config(None, {**TINY, "out": str(folder / "run"), "library": str(folder), "split": "train"}))
+    trainer.save()
+    return folder
+
+
+def test_eval_cli_tracks_only_the_named_clips_of_any_split(library_folder, tmp_path):
+    args = ["eval", "tracking", "--library", str(library_folder), "--checkpoint", str(library_folder / "run" / "checkpoint.pt")]
+    out = tmp_path / "r.json"
+    result = CliRunner().invoke(app, [*args, "--clip", "stand", "--json", str(out), "--action-noise", "0.05", "--seed", "2"])
+    assert result.exit_code == 0, result.output
+    import json
+
+    written = json.loads(out.read_text())
+    assert [c["clip_id"] for c in written["clips"]] == ["stand"] and written["split"] == "train"
+    assert written["extra"]["action_noise"] == 0.05 and written["extra"]["seed"] == 2
+    wrong = CliRunner().invoke(app, [*args, "--clip", "stand", "--split", "test"])
+    assert wrong.exit_code == 2 and "--clip stand is in the train split, not test" in wrong.output
+    unknown = CliRunner().invoke(app, [*args, "--clip", "jump"])
+    assert unknown.exit_code == 2 and "unknown clip id 'jump' (2 clips in the library" in unknown.output
+    record = CliRunner().invoke(app, ["eval", "tracking", "--clip", "stand", "--record"])
+    assert record.exit_code == 2 and "does not apply with --clip or --action-noise" in record.output

@@ -14,6 +14,12 @@ starts the next pending one, so results do not depend on ``num_envs`` (up to flo
 rounding in the batched networks). ``steps=1`` evaluates 1-step inference: the goal's
 first future frame is duplicated into every slot
 (:func:`~skill_library.tracking.duplicate_first_frame`).
+
+``action_noise`` > 0 adds zero-mean Gaussian noise of that standard deviation (radians, on
+every PD target, drawn from ``seed`` for the whole batch each step, so a noisy result also
+depends on ``num_envs``) to the deterministic actions: a robustness probe. A
+clip that succeeds deterministically but fails under the training noise (0.055 rad) sits on
+the edge of the tracker's basin, and the other way round.
 """
 
 from __future__ import annotations
@@ -203,6 +209,8 @@ def evaluate_tracking(
     sim: SimConfig | None = None,
     failure_distance: float = FAILURE_DISTANCE,
     split: str | None = None,
+    action_noise: float = 0.0,
+    seed: int = 0,
     progress=None,
 ) -> TrackingEval:
     """Track every clip of ``library`` from its first frame to its end (see the module doc).
@@ -211,6 +219,9 @@ def evaluate_tracking(
     ``progress(done, total)`` is called after each chunk of clips.
     """
     _check_steps(policy, steps)
+    if not (action_noise >= 0 and math.isfinite(action_noise)):
+        raise ValueError(f"action_noise must be a finite standard deviation >= 0, got {action_noise}")
+    noise_generator = torch.Generator().manual_seed(seed)
     start = time.perf_counter()
     was_training = policy.training
     policy.eval()
@@ -251,7 +262,10 @@ def evaluate_tracking(
     try:
         obs = begin(list(range(n)))
         while any(c >= 0 for c in slot):
-            o, _, _, _, info = task.step(_act(policy, obs, steps))
+            action = _act(policy, obs, steps)
+            if action_noise > 0:
+                action = action + action_noise * torch.randn(action.shape, generator=noise_generator)
+            o, _, _, _, info = task.step(action)
             obs = o.flat()
             err, fault = info["mean_body_error"].tolist(), info["faulted"].tolist()
             offset = info["root_offset"]
@@ -277,7 +291,10 @@ def evaluate_tracking(
         policy.train(was_training)
     results = [done_clips[i] for i in range(n_clips)]
     split = split if split is not None else _library_split(library)
-    return TrackingEval.from_clips(split, steps, results, time.perf_counter() - start, {"num_envs": n, "backend": backend})
+    extra = {"num_envs": n, "backend": backend}
+    if action_noise > 0:
+        extra.update(action_noise=action_noise, seed=seed)
+    return TrackingEval.from_clips(split, steps, results, time.perf_counter() - start, extra)
 
 
 def _library_split(library: MotionLibrary) -> str:
