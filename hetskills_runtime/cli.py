@@ -269,8 +269,8 @@ def eval_tracking(
     action_noise: float = typer.Option(0.0, "--action-noise", min=0.0, help="Gaussian noise (rad) on every PD target: a robustness probe (training uses 0.055)"),
     seed: int = typer.Option(0, "--seed", help="seed of --action-noise"),
 ) -> None:
-    """Track every clip of a split from its first frame (deterministic): success rate (mean body
-    error never above 0.5 m) and MPJPE."""
+    """Track every clip of a split (or the --clip ones) from its first frame, deterministic unless
+    --action-noise: success rate (mean body error never above 0.5 m) and MPJPE."""
     import json
 
     from .motion.library import MotionLibrary
