@@ -8,9 +8,11 @@ from pathlib import Path
 from typing import Optional
 
 import typer
-from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
+
+from .cli_common import LibraryOption, console, err_console, fail, library_dir
+from .cli_tracking import eval_app, track
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -19,22 +21,6 @@ data_app = typer.Typer(no_args_is_help=True, help="Motion data: build the librar
 app.add_typer(data_app, name="data")
 sim_app = typer.Typer(no_args_is_help=True, help="Simulation checks.")
 app.add_typer(sim_app, name="sim")
-console = Console()
-err_console = Console(stderr=True)
-
-LibraryOption = typer.Option(None, "--library", help="library folder (default: $HETSKILLS_LIBRARY or .cache/library)")
-
-
-def fail(message: str, code: int = 2) -> None:
-    """One line on stderr, no traceback."""
-    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code)
-
-
-def _library_dir(library: Optional[Path]) -> Path:
-    from .motion.build import default_library_dir
-
-    return library or default_library_dir()
 
 
 def _source_dir(source: Optional[Path]) -> Path:
@@ -62,7 +48,7 @@ def data_build(
     from .motion.build import BuildConfig, build_library
     from .motion.sources import user_sources
 
-    lib = _library_dir(library)
+    lib = library_dir(library)
     user = amass is not None or samp is not None or humanml3d is not None
     src = source if (source is not None or user) else _source_dir(None)
     try:
@@ -111,7 +97,7 @@ def data_check(library: Optional[Path] = LibraryOption) -> None:
     from .motion.library import Manifest
     from .motion.quality import RECORD_DIR, TARGET_MEAN_ERROR_CM, TARGET_PENETRATION_CM, summarize
 
-    lib = _library_dir(library)
+    lib = library_dir(library)
     try:
         manifest = Manifest.read(lib)
     except (FileNotFoundError, ValueError) as exc:
@@ -156,7 +142,7 @@ def data_list(library: Optional[Path] = LibraryOption, split: Optional[str] = ty
     from .motion.library import Manifest
 
     try:
-        manifest = Manifest.read(_library_dir(library))
+        manifest = Manifest.read(library_dir(library))
     except (FileNotFoundError, ValueError) as exc:
         fail(str(exc))
     table = Table(show_edge=False)
@@ -181,7 +167,7 @@ def data_render(
     from .motion.render import render_library_clip
 
     try:
-        path = render_library_clip(_library_dir(library), clip_id, out, compare=compare, width=width, height=height)
+        path = render_library_clip(library_dir(library), clip_id, out, compare=compare, width=width, height=height)
     except (FileNotFoundError, KeyError, ValueError) as exc:
         fail(str(exc).strip("'\""))
     console.print(f"wrote {path}")
@@ -200,7 +186,7 @@ def sim_hold(
     from .sim.hold import render_hold
 
     try:
-        lib = MotionLibrary(_library_dir(library), clip_ids=[clip_id])
+        lib = MotionLibrary(library_dir(library), clip_ids=[clip_id])
         path, err = render_hold(lib, clip_id, out, seconds)
     except (FileNotFoundError, KeyError, ValueError) as exc:
         fail(str(exc).strip("'\""))
@@ -229,156 +215,8 @@ def demo(
         console.print("no shipped tracking skill: skipped the demo program", highlight=False)
 
 
-eval_app = typer.Typer(no_args_is_help=True, help="Evaluate trained skills.")
 app.add_typer(eval_app, name="eval")
-SkillsOption = typer.Option(None, "--skills", help="skill folder with shared_decoder + tracking (default: $HETSKILLS_SKILLS or the shipped skills)")
-CheckpointOption = typer.Option(None, "--checkpoint", help="trainer checkpoint.pt (or its run folder) instead of --skills")
-
-
-def _tracking_policy(skills: Optional[Path], checkpoint: Optional[Path]):
-    """The tracking policy from --checkpoint or --skills; one-line errors (exit 2) otherwise."""
-    from skill_library.checkpoints import CheckpointError
-    from training.eval_tracking import policy_from_checkpoint, policy_from_skills
-
-    if skills is not None and checkpoint is not None:
-        fail("pass either --skills or --checkpoint, not both")
-    try:
-        if checkpoint is not None:
-            return policy_from_checkpoint(checkpoint), str(checkpoint)
-        policy = policy_from_skills(skills)
-        from skill_library.registry import checkpoint_root
-
-        return policy, str(skills or checkpoint_root())
-    except (FileNotFoundError, ValueError, CheckpointError) as exc:
-        fail(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
-
-
-@eval_app.command("tracking")
-def eval_tracking(
-    split: Optional[str] = typer.Option(None, "--split", help="train or test [default: test, or every --clip's split]"),
-    clip: Optional[list[str]] = typer.Option(None, "--clip", help="evaluate only this clip (repeatable)"),
-    steps: int = typer.Option(2, "--steps", help="future frames the policy sees: 1 (first frame duplicated) or 2"),
-    skills: Optional[Path] = SkillsOption,
-    checkpoint: Optional[Path] = CheckpointOption,
-    library: Optional[Path] = LibraryOption,
-    num_envs: int = typer.Option(32, "--num-envs", min=1, help="clips tracked in parallel"),
-    json_out: Optional[Path] = typer.Option(None, "--json", help="write the full result (every clip) as JSON here"),
-    worst: int = typer.Option(20, "--worst", min=0, help="clips shown in the table, worst first"),
-    by: Optional[list[str]] = typer.Option(None, "--by", help="also a success table per dataset or per content (kind of motion); repeatable"),
-    record: bool = typer.Option(False, "--record", help="store the summary in the evaluated tracking manifest (metrics.<split>_<steps>step)"),
-    action_noise: float = typer.Option(0.0, "--action-noise", min=0.0, help="Gaussian noise (rad) on every PD target: a robustness probe (training uses 0.055)"),
-    seed: int = typer.Option(0, "--seed", help="seed of --action-noise"),
-) -> None:
-    """Track every clip of a split (or the --clip ones) from its first frame, deterministic unless
-    --action-noise: success rate (mean body error never above 0.5 m) and MPJPE."""
-    import json
-
-    from .motion.library import MotionLibrary
-    from training.eval_tracking import GROUP_KEYS, evaluate_tracking
-
-    if split is not None and split not in ("train", "test"):
-        fail(f"--split must be train or test, got '{split}'")
-    if steps not in (1, 2):
-        fail(f"--steps must be 1 or 2, got {steps}")
-    by = by or []
-    for key in by:
-        if key not in GROUP_KEYS:
-            fail(f"--by must be one of {', '.join(GROUP_KEYS)}, got '{key}'")
-    if record and checkpoint is not None:
-        fail("--record stores the metrics in a skill folder's tracking manifest; it does not apply to --checkpoint")
-    if record and (clip or action_noise):
-        fail("--record stores a whole split's deterministic metrics; it does not apply with --clip or --action-noise")
-    policy, source = _tracking_policy(skills, checkpoint)
-    try:
-        if clip:
-            lib = MotionLibrary(_library_dir(library), clip_ids=list(dict.fromkeys(clip)))
-            outside = [e for e in lib.entries if split is not None and e.split != split]
-            if outside:
-                fail(f"--clip {outside[0].id} is in the {outside[0].split} split, not {split}")
-        else:
-            split = split or "test"
-            lib = MotionLibrary(_library_dir(library), split=split)
-    except KeyError as exc:
-        fail(str(exc.args[0]) if exc.args else str(exc))
-    except (FileNotFoundError, ValueError) as exc:
-        fail(str(exc))
-    noise = f", action noise {action_noise} rad, seed {seed}" if action_noise else ""
-    console.print(f"evaluating {source} on {len(lib)} {split or 'selected'} clips ({steps}-step, {min(num_envs, len(lib))} envs{noise})", highlight=False)
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
-    with Progress(*columns, console=console, transient=True) as bar:
-        task = bar.add_task("clips", total=len(lib))
-        try:
-            result = evaluate_tracking(policy, lib, steps=steps, num_envs=num_envs, split=split, action_noise=action_noise, seed=seed,
-                                       progress=lambda done, total: bar.update(task, completed=done))
-        except ValueError as exc:
-            fail(str(exc))
-    if worst:
-        console.print(result.table(worst))
-    for key in by:
-        console.print(result.group_table(key))
-    console.print(result.summary(), highlight=False)
-    if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps({"source": source, "library": str(lib.folder), **result.to_dict()}, indent=1))
-        console.print(f"wrote {json_out}")
-    if record:
-        import datetime
-        import platform
-
-        from skill_library.checkpoints import record_metrics
-
-        summary = {k: v for k, v in result.to_dict().items() if k not in ("clips", "extra")}
-        ok = sum(c.success for c in result.clips)
-        summary.update(successes=ok, clips=len(result.clips), library=str(lib.folder),
-                       machine=f"{platform.machine()} x{os.cpu_count()}", evaluated=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
-        record_metrics(Path(source) / "tracking", f"{split}_{steps}step", summary)
-        console.print(f"recorded metrics.{split}_{steps}step in {Path(source) / 'tracking.json'}", highlight=False)
-
-
-@app.command("track")
-def track(
-    clip_id: str = typer.Argument(..., help="clip id (see `hetskills data list`)"),
-    out: Path = typer.Option(..., "--out", help="MP4 to write"),
-    skills: Optional[Path] = SkillsOption,
-    checkpoint: Optional[Path] = CheckpointOption,
-    library: Optional[Path] = LibraryOption,
-    seconds: Optional[float] = typer.Option(None, "--seconds", help="at most this much of the clip"),
-    width: int = typer.Option(640, "--width"),
-    height: int = typer.Option(480, "--height"),
-) -> None:
-    """Physics tracking of one clip from its first frame (deterministic, 2-step), rendered with the
-    reference as a translucent ghost."""
-    from .motion.library import MotionLibrary
-    from training.eval_tracking import track_clip
-
-    policy, _ = _tracking_policy(skills, checkpoint)
-    try:
-        lib = MotionLibrary(_library_dir(library), clip_ids=[clip_id])
-    except (FileNotFoundError, KeyError, ValueError) as exc:
-        fail(str(exc).strip("'\""))
-    try:
-        sim_q, ref_q, err = track_clip(policy, lib, clip_id, seconds=seconds, steps=2)
-    except ValueError as exc:
-        fail(str(exc))
-    if len(err) == 0:
-        fail(f"{clip_id}: the simulation faulted on the first step")
-    from .record.video import ClipRenderer, RenderOptions, write_mp4
-
-    from .sim.model import SimConfig
-
-    dt = (getattr(policy, "sim_config", None) or SimConfig()).control_dt
-    try:
-        options = RenderOptions(width=width, height=height, fps=1.0 / dt)
-    except ValueError as exc:
-        fail(str(exc))
-    with ClipRenderer(options) as renderer:
-        path = write_mp4((renderer.frame(s, ghost_qpos=r, dt=dt) for s, r in zip(sim_q, ref_q)), out, 1.0 / dt)
-    failed = err.max() > 0.5
-    console.print(
-        f"wrote {path}: {len(err)} frames, MPJPE {err.mean() * 1000:.1f} mm (max mean body error {err.max():.3f} m"
-        + (", [red]failed[/]: above 0.5 m)" if failed else ")"),
-        highlight=False,
-    )
+app.command("track")(track)
 
 
 # -- re-rendering program recordings (MCAP) ------------------------------------------------
@@ -450,7 +288,7 @@ def validate(
             for line in str(exc).splitlines():
                 err_console.print(line, markup=False, highlight=False, soft_wrap=True)
             continue
-        problems, _ = runnable_problems(program, skills_root=skills, library_dir=_library_dir(library))
+        problems, _ = runnable_problems(program, skills_root=skills, library_dir=library_dir(library))
         if problems:
             not_runnable += 1
             console.print(f"{path}: valid; cannot run yet:", markup=False, highlight=False, soft_wrap=True)
@@ -570,7 +408,7 @@ def exec_program(
 
     try:
         program = validate_file(program_file)
-        plan = compile_program(program, skills_root=skills, library_dir=_library_dir(library))
+        plan = compile_program(program, skills_root=skills, library_dir=library_dir(library))
     except (ProgramError, CompileError, CheckpointError) as exc:
         for line in str(exc).splitlines():
             err_console.print(line, markup=False, highlight=False, soft_wrap=True)
