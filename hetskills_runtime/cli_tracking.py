@@ -10,6 +10,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from .cli_common import LibraryOption, console, fail, library_dir
+from .motion.build import portable_path
 
 eval_app = typer.Typer(no_args_is_help=True, help="Evaluate trained skills.")
 SkillsOption = typer.Option(None, "--skills", help="skill folder with shared_decoder + tracking (default: $HETSKILLS_SKILLS or the shipped skills)")
@@ -100,7 +101,7 @@ def eval_tracking(
     console.print(result.summary(), highlight=False)
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps({"source": source, "library": str(lib.folder), **result.to_dict()}, indent=1))
+        json_out.write_text(json.dumps({"source": portable_path(source), "library": portable_path(lib.folder), **result.to_dict()}, indent=1))
         console.print(f"wrote {json_out}")
     if record:
         import datetime
@@ -110,7 +111,7 @@ def eval_tracking(
 
         summary = {k: v for k, v in result.to_dict().items() if k not in ("clips", "extra")}
         ok = sum(c.success for c in result.clips)
-        summary.update(successes=ok, clips=len(result.clips), library=str(lib.folder),
+        summary.update(successes=ok, clips=len(result.clips), library=portable_path(lib.folder),
                        machine=f"{platform.machine()} x{os.cpu_count()}", evaluated=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
         record_metrics(Path(source) / "tracking", f"{split}_{steps}step", summary)
         console.print(f"recorded metrics.{split}_{steps}step in {Path(source) / 'tracking.json'}", highlight=False)

@@ -175,3 +175,29 @@ def test_eval_record_needs_a_skill_folder(tmp_path):
 
     result = CliRunner().invoke(app, ["eval", "tracking", "--record", "--checkpoint", str(tmp_path / "checkpoint.pt")])
     assert result.exit_code == 2 and "--record stores the metrics in a skill folder's tracking manifest" in result.output
+
+
+def test_portable_path_keeps_machine_folders_out_of_manifests(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from hetskills_runtime.motion.build import portable_path
+
+    repo = Path(__file__).resolve().parents[1]
+    assert portable_path(repo / ".cache" / "library") == ".cache/library"
+    assert portable_path(repo / "skill_library" / ".." / "skill_library" / "checkpoints") == "skill_library/checkpoints"
+    monkeypatch.setenv("HOME", str(tmp_path))
+    assert portable_path(tmp_path / "data" / "library") == "~/data/library"
+    assert portable_path("/") == "/"
+
+
+def test_shipped_manifests_name_no_absolute_paths():
+    """The committed export and evaluation files must read the same on every clone."""
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    files = sorted((repo / "skill_library" / "checkpoints").glob("*.json")) + sorted((repo / "docs" / "results").glob("*.json"))
+    assert files
+    for path in files:
+        text = path.read_text()
+        for key in ('"library": "/', '"source": "/'):
+            assert key not in text, f"{path.relative_to(repo)} holds an absolute path ({key}...)"

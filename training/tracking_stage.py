@@ -32,6 +32,7 @@ from torch.nn.parallel import DistributedDataParallel
 
 from hetskills_runtime.character.skeleton import NUM_DOFS
 from hetskills_runtime.decoder import DecoderConfig, SharedDecoder, mlp
+from hetskills_runtime.motion.build import portable_path
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.normalizer import RunningNorm
 from hetskills_runtime.sim.model import SimConfig
@@ -416,7 +417,7 @@ class TrackingTrainer:
 
     def manifest_common(self) -> dict:
         return {
-            "data": {"library": str(self.library.folder), "clips": len(self.library), "split": self.cfg.split},
+            "data": {"library": portable_path(self.library.folder), "clips": len(self.library), "split": self.cfg.split},
             "training": {"iterations": self.iteration, "samples": self.samples, "wall_time_s": round(self.wall_time, 1),
                          "machine": f"{platform.machine()} x{os.cpu_count()} ({platform.node()})", "ranks": self.world,
                          "device": self.cfg.device, "seed": self.cfg.seed, "config": asdict(self.cfg)},

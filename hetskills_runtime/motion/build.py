@@ -219,6 +219,20 @@ def _collect(results, entries, built, skipped, write_manifest, progress, done, t
             progress(sf.clip_id, done, total)
 
 
+def portable_path(path: str | Path) -> str:
+    """``path`` as it should appear in a committed manifest: relative to the source checkout when inside it,
+    ``~/...`` when under the home folder, else absolute. Keeps one machine's folder names out of the repo."""
+    resolved = Path(path).resolve()
+    repo = Path(__file__).resolve().parents[2]
+    bases = ([(repo, "")] if (repo / "pyproject.toml").is_file() else []) + [(Path.home().resolve(), "~/")]
+    for base, prefix in bases:
+        try:
+            return prefix + resolved.relative_to(base).as_posix()
+        except ValueError:
+            continue
+    return resolved.as_posix()
+
+
 def default_library_dir() -> Path:
     """``$HETSKILLS_LIBRARY``, else ``.cache/library`` in the source checkout, else ``~/.cache/hetskills/library``."""
     env = os.environ.get("HETSKILLS_LIBRARY")
