@@ -219,17 +219,21 @@ def _collect(results, entries, built, skipped, write_manifest, progress, done, t
             progress(sf.clip_id, done, total)
 
 
+def _source_checkout() -> Path | None:
+    """The source checkout this package runs from (an editable install), or None when installed elsewhere."""
+    repo = Path(__file__).resolve().parents[2]
+    return repo if (repo / "pyproject.toml").is_file() else None
+
+
 def portable_path(path: str | Path) -> str:
     """``path`` as it should appear in a committed manifest: relative to the source checkout when inside it,
     ``~/...`` when under the home folder, else absolute. Keeps one machine's folder names out of the repo."""
     resolved = Path(path).resolve()
-    repo = Path(__file__).resolve().parents[2]
-    bases = ([(repo, "")] if (repo / "pyproject.toml").is_file() else []) + [(Path.home().resolve(), "~/")]
-    for base, prefix in bases:
-        try:
-            return prefix + resolved.relative_to(base).as_posix()
-        except ValueError:
-            continue
+    repo, home = _source_checkout(), Path.home().resolve()
+    if repo is not None and resolved.is_relative_to(repo):
+        return resolved.relative_to(repo).as_posix()
+    if resolved.is_relative_to(home):
+        return "~/" + resolved.relative_to(home).as_posix()
     return resolved.as_posix()
 
 
@@ -238,7 +242,7 @@ def default_library_dir() -> Path:
     env = os.environ.get("HETSKILLS_LIBRARY")
     if env:
         return Path(env)
-    repo = Path(__file__).resolve().parents[2]
-    if (repo / "pyproject.toml").is_file():
+    repo = _source_checkout()
+    if repo is not None:
         return repo / ".cache" / "library"
     return Path.home() / ".cache" / "hetskills" / "library"
