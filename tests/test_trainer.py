@@ -84,3 +84,41 @@ def test_episode_reward_counts_the_episodes_own_rewards_not_the_truncation_boots
     assert stats["episode_length"] >= 2
     assert 0 < stats["episode_reward"] <= per_step_max * stats["episode_length"]
     assert trainer.storage.rewards.max() > 99  # the stored (bootstrapped) reward still has it
+
+
+def test_policy_average_follows_the_polyak_rule_resumes_and_exports(library, tmp_path):
+    from skill_library.registry import load_decoder
+    from training.tracking_stage import update_average
+    from training.train_tracking import main
+
+    average, current = torch.nn.Linear(2, 1), torch.nn.Linear(2, 1)
+    before = average.weight.detach().clone()
+    update_average(average, current, 0.75)
+    assert torch.allclose(average.weight, 0.75 * before + 0.25 * current.weight)
+
+    out = tmp_path / "run"
+    cfg = {**TINY, "out": str(out), "policy_average_decay": 0.5}
+    trainer = TrackingTrainer(load_train_config(None, cfg), library)
+    start = {k: v.clone() for k, v in trainer.policy.state_dict().items()}
+    trainer.train(1)
+    avg, last = trainer.policy_average.state_dict(), trainer.policy.state_dict()
+    name = next(k for k in avg if k.endswith("weight"))
+    assert torch.allclose(avg[name], 0.5 * start[name] + 0.5 * last[name])  # one step from the initial weights
+    assert not torch.equal(avg[name], last[name])
+    norm = next(k for k in avg if k.endswith("mean"))
+    assert torch.equal(avg[norm], last[norm])  # normalizer statistics are copied, not averaged
+
+    again = TrackingTrainer(load_train_config(None, cfg), library)
+    assert again.resume() and again.average_iterations == 1
+    assert all(torch.equal(a, b) for a, b in zip(again.policy_average.state_dict().values(), avg.values()))
+
+    overrides = [f"--set={k}={v}" for k, v in cfg.items()]
+    assert main([*overrides, "--iterations", "1", "--export", str(tmp_path / "skills"), "--weights", "average"]) == 0
+    decoder, manifest = load_decoder(tmp_path / "skills")
+    assert manifest["training"]["weights"] == "average (decay 0.5, over 1 iterations)"
+    assert decoder.fingerprint() == again.policy_average.decoder.fingerprint()
+    assert decoder.fingerprint() != again.policy.decoder.fingerprint()
+
+    plain = {**cfg, "out": str(tmp_path / "plain"), "policy_average_decay": 0.0}
+    plain_args = [f"--set={k}={v}" for k, v in plain.items()]
+    assert main([*plain_args, "--iterations", "0", "--export", str(tmp_path / "x"), "--weights", "average"]) == 2

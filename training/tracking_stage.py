@@ -15,6 +15,7 @@ holds everything needed to resume; ``export`` writes the safetensors skill files
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import platform
@@ -111,6 +112,10 @@ class TrackingTrainConfig:
     # "expert" action = the next reference frame's hinge angles, on states visited by it.
     warmstart_env_steps: int = 0
     warmstart_epochs: int = 20
+    # Polyak average of the policy's weights, stepped after every iteration (0: off); it spans
+    # about 1 / (1 - decay) iterations. `--export DIR --weights average` ships it instead of the
+    # last iterate, whose deterministic train success moved by a few clips between stops.
+    policy_average_decay: float = 0.0
 
 
 @contextmanager
@@ -161,6 +166,9 @@ class TrackingTrainer:
         self.task = TrackingTask(library, task_cfg)
         self.policy = TrackingPolicy(TrackingEncoder(cfg.encoder), SharedDecoder(cfg.decoder))
         self.critic = Critic(self.task.obs_dim, cfg.critic_hidden)
+        if not 0.0 <= cfg.policy_average_decay < 1.0:
+            raise ValueError(f"policy_average_decay must be in [0, 1), got {cfg.policy_average_decay}")
+        self.policy_average = copy.deepcopy(self.policy).requires_grad_(False) if cfg.policy_average_decay > 0 else None
         self.policy_ddp = DistributedDataParallel(self.policy) if self.world > 1 else self.policy
         self.critic_ddp = DistributedDataParallel(self.critic) if self.world > 1 else self.critic
         if self.world > 1:
@@ -171,6 +179,7 @@ class TrackingTrainer:
         self.storage = RolloutStorage(cfg.ppo.steps_per_env, cfg.num_envs, self.task.obs_dim, NUM_DOFS, latent_total)
         self.generator = torch.Generator().manual_seed(cfg.seed + 17 * self.rank)
         self.iteration = 0
+        self.average_iterations = 0  # iterations folded into policy_average
         self.samples = 0
         self.wall_time = 0.0
         self.out = Path(cfg.out)
@@ -189,7 +198,7 @@ class TrackingTrainer:
             "config": asdict(self.cfg), "iteration": self.iteration, "samples": self.samples, "wall_time": self.wall_time,
             "policy": self.policy.state_dict(), "critic": self.critic.state_dict(),
             "policy_opt": self.policy_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-            "sampler": self.task.sampler.state_dict(), "generator": self.generator.get_state(),
+            "sampler": self.task.sampler.state_dict(), "generator": self.generator.get_state(), **self._average_state(),
         }
         tmp = self.checkpoint_path.with_suffix(".pt.tmp")
         torch.save(state, tmp)
@@ -200,13 +209,18 @@ class TrackingTrainer:
         state = {
             "config": asdict(self.cfg), "iteration": self.iteration, "samples": self.samples, "wall_time": self.wall_time,
             "policy": self.policy.state_dict(), "critic": self.critic.state_dict(),
-            "sampler": self.task.sampler.state_dict(), "generator": self.generator.get_state(),
+            "sampler": self.task.sampler.state_dict(), "generator": self.generator.get_state(), **self._average_state(),
         }
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp")
         torch.save(state, tmp)
         os.replace(tmp, path)
+
+    def _average_state(self) -> dict:
+        if self.policy_average is None:
+            return {}
+        return {"policy_average": self.policy_average.state_dict(), "policy_average_iterations": self.average_iterations}
 
     def resume(self) -> bool:
         """Loads ``<out>/checkpoint.pt``, else ``resume_from``, if present (every rank reads the same file)."""
@@ -222,6 +236,9 @@ class TrackingTrainer:
         self._check_same_networks(path, state.get("config", {}))
         self.policy.load_state_dict(state["policy"])
         self.critic.load_state_dict(state["critic"])
+        if self.policy_average is not None:  # a checkpoint without one starts the average at its weights
+            self.policy_average.load_state_dict(state.get("policy_average", state["policy"]))
+            self.average_iterations = state.get("policy_average_iterations", 0)
         if "policy_opt" in state:
             self.policy_opt.load_state_dict(state["policy_opt"])
             self.critic_opt.load_state_dict(state["critic_opt"])
@@ -388,6 +405,9 @@ class TrackingTrainer:
                 batch = self.storage.obs.flatten(0, 1)
                 self.policy.update_normalizers(batch)
                 self.critic.norm.update(batch)
+                if self.policy_average is not None:
+                    update_average(self.policy_average, self.policy, self.cfg.policy_average_decay)
+                    self.average_iterations += 1
             self.iteration += 1
             self.wall_time += time.time() - start
             stats = {"iteration": self.iteration, "samples": self.samples, "wall_time_s": round(self.wall_time, 1),
@@ -415,13 +435,35 @@ class TrackingTrainer:
         with open(self.out / "metrics.jsonl", "a") as f:
             f.write(json.dumps(stats) + "\n")
 
-    def manifest_common(self) -> dict:
+    def exported_policy(self, weights: str = "last") -> TrackingPolicy:
+        """The policy to export: ``last`` (the current iterate) or ``average`` (the Polyak average)."""
+        if weights == "last":
+            return self.policy
+        if weights != "average":
+            raise ValueError(f"weights must be 'last' or 'average', got '{weights}'")
+        if self.policy_average is None:
+            raise ValueError("weights 'average' needs policy_average_decay > 0 in the training config")
+        return self.policy_average
+
+    def manifest_common(self, weights: str = "last") -> dict:
+        if weights == "average":
+            weights = f"average (decay {self.cfg.policy_average_decay}, over {self.average_iterations} iterations)"
         return {
             "data": {"library": portable_path(self.library.folder), "clips": len(self.library), "split": self.cfg.split},
-            "training": {"iterations": self.iteration, "samples": self.samples, "wall_time_s": round(self.wall_time, 1),
+            "training": {"iterations": self.iteration, "weights": weights, "samples": self.samples, "wall_time_s": round(self.wall_time, 1),
                          "machine": f"{platform.machine()} x{os.cpu_count()} ({platform.node()})", "ranks": self.world,
                          "device": self.cfg.device, "seed": self.cfg.seed, "config": asdict(self.cfg)},
         }
+
+
+@torch.no_grad()
+def update_average(average: nn.Module, current: nn.Module, decay: float) -> None:
+    """One Polyak step: ``average <- decay * average + (1 - decay) * current`` on parameters;
+    buffers (the normalizers' running statistics) are copied, so both see inputs alike."""
+    for mine, theirs in zip(average.parameters(), current.parameters()):
+        mine.lerp_(theirs, 1.0 - decay)
+    for mine, theirs in zip(average.buffers(), current.buffers()):
+        mine.copy_(theirs)
 
 
 @contextmanager

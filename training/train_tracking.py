@@ -3,7 +3,8 @@
     python -m training.train_tracking --config training/configs/tracking_cpu.yaml [--set key=value ...]
     torchrun --nproc_per_node 2 -m training.train_tracking --config ... [--set backend=mujoco_warp]
 
-``--export DIR`` writes the safetensors skill files (shared_decoder, tracking) at the end.
+``--export DIR`` writes the safetensors skill files (shared_decoder, tracking) at the end;
+``--weights average`` exports the Polyak average of the policy (``policy_average_decay``).
 On a terminal it shows a live panel, else one line per iteration. Ctrl-C (or SIGTERM) once
 finishes the iteration and writes the checkpoint; a second time stops at once.
 """
@@ -37,6 +38,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--iterations", type=int, default=None, help="stop after this many iterations in total")
     parser.add_argument("--export", default=None, help="folder to export the skill checkpoints to")
+    parser.add_argument("--weights", choices=("last", "average"), default="last",
+                        help="what --export ships: the last iterate or the Polyak average (policy_average_decay > 0)")
     parser.add_argument("--resume-point", default=None, help="also write a compact resume file (no optimiser state) to PATH")
     parser.add_argument("--params-out", default=None, help="(tests) write this rank's parameters to PATH.<rank>.pt")
     args = parser.parse_args(argv)
@@ -51,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
         resumed = trainer.resume()  # RuntimeError: an unreadable checkpoint; ValueError: other networks
     except (ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.export and args.weights == "average" and trainer.policy_average is None:
+        print("error: --weights average needs policy_average_decay > 0 in the training config", file=sys.stderr)
         return 2
     if trainer.rank == 0:
         print(f"{'resuming at iteration ' + str(trainer.iteration) if resumed else 'starting'}: {len(trainer.library)} clips, "
@@ -74,8 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.export and trainer.rank == 0:
         from skill_library.registry import export_tracking
 
-        export_tracking(args.export, trainer.policy.encoder, trainer.policy.decoder, trainer.manifest_common())
-        print(f"exported shared_decoder and tracking to {args.export}")
+        policy = trainer.exported_policy(args.weights)
+        export_tracking(args.export, policy.encoder, policy.decoder, trainer.manifest_common(args.weights))
+        print(f"exported shared_decoder and tracking ({args.weights} weights) to {args.export}")
     if dist.is_initialized():
         dist.destroy_process_group()
     return 0

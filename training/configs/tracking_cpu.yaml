@@ -13,5 +13,7 @@ critic_hidden: [512, 256]
 ppo: {steps_per_env: 32, epochs: 2, minibatches: 4, policy_lr: 2.0e-5, critic_lr: 3.0e-4, action_log_std: -2.9}
 warmstart_env_steps: 150   # x num_envs of PD-to-reference play, cloned before PPO
 warmstart_epochs: 15
+# From iteration 12948: a Polyak average of the policy over ~100 iterations (export it with --weights average).
+policy_average_decay: 0.99
 # From iteration 5008 the library is importer version 3 (flat planted feet; see docs/tracking_results.md).
 resume_from: training/checkpoints/tracking_cpu.pt   # committed resume point (a later session continues from here)
