@@ -86,7 +86,7 @@ def test_episode_reward_counts_the_episodes_own_rewards_not_the_truncation_boots
     assert trainer.storage.rewards.max() > 99  # the stored (bootstrapped) reward still has it
 
 
-def test_policy_average_follows_the_polyak_rule_resumes_and_exports(library, tmp_path):
+def test_policy_average_follows_the_polyak_rule_resumes_and_exports(library, tmp_path, capsys):
     from skill_library.registry import load_decoder
     from training.tracking_stage import update_average
     from training.train_tracking import main
@@ -121,4 +121,7 @@ def test_policy_average_follows_the_polyak_rule_resumes_and_exports(library, tmp
 
     plain = {**cfg, "out": str(tmp_path / "plain"), "policy_average_decay": 0.0}
     plain_args = [f"--set={k}={v}" for k, v in plain.items()]
+    capsys.readouterr()
     assert main([*plain_args, "--iterations", "0", "--export", str(tmp_path / "x"), "--weights", "average"]) == 2
+    assert "weights 'average' needs policy_average_decay > 0" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

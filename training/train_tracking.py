@@ -52,11 +52,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         trainer = TrackingTrainer(cfg)  # ValueError: networks the config cannot build
         resumed = trainer.resume()  # RuntimeError: an unreadable checkpoint; ValueError: other networks
+        if args.export:
+            trainer.exported_policy(args.weights)  # ValueError before training, not after it
     except (ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
-    if args.export and args.weights == "average" and trainer.policy_average is None:
-        print("error: --weights average needs policy_average_decay > 0 in the training config", file=sys.stderr)
         return 2
     if trainer.rank == 0:
         print(f"{'resuming at iteration ' + str(trainer.iteration) if resumed else 'starting'}: {len(trainer.library)} clips, "
