@@ -2,6 +2,7 @@
 
 import pytest
 import torch
+from program_fixtures import write_standing_library
 from trainer_fixtures import TINY, still_library
 
 from training.tracking_stage import TrackingTrainer, load_train_config
@@ -97,7 +98,8 @@ def test_policy_average_follows_the_polyak_rule_resumes_and_exports(library, tmp
     assert torch.allclose(average.weight, 0.75 * before + 0.25 * current.weight)
 
     out = tmp_path / "run"
-    cfg = {**TINY, "out": str(out), "policy_average_decay": 0.5}
+    on_disk = write_standing_library(tmp_path / "library", ["still"], 31)  # the CLI below reads a library folder
+    cfg = {**TINY, "out": str(out), "policy_average_decay": 0.5, "library": str(on_disk)}
     trainer = TrackingTrainer(load_train_config(None, cfg), library)
     start = {k: v.clone() for k, v in trainer.policy.state_dict().items()}
     trainer.train(1)
