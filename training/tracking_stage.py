@@ -193,34 +193,23 @@ class TrackingTrainer:
     def save(self) -> None:
         if self.rank != 0:
             return
-        self.out.mkdir(parents=True, exist_ok=True)
-        state = {
-            "config": asdict(self.cfg), "iteration": self.iteration, "samples": self.samples, "wall_time": self.wall_time,
-            "policy": self.policy.state_dict(), "critic": self.critic.state_dict(),
-            "policy_opt": self.policy_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-            "sampler": self.task.sampler.state_dict(), "generator": self.generator.get_state(), **self._average_state(),
-        }
-        tmp = self.checkpoint_path.with_suffix(".pt.tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, self.checkpoint_path)
+        state = {**self._resume_state(), "policy_opt": self.policy_opt.state_dict(), "critic_opt": self.critic_opt.state_dict()}
+        _save_atomically(state, self.checkpoint_path)
 
     def save_resume_point(self, path: str | Path) -> None:
         """A compact resume file to commit: everything but the optimiser moments."""
+        _save_atomically(self._resume_state(), Path(path))
+
+    def _resume_state(self) -> dict:
+        """What both checkpoint kinds hold: weights, counters, sampler, generator (not the optimisers)."""
         state = {
             "config": asdict(self.cfg), "iteration": self.iteration, "samples": self.samples, "wall_time": self.wall_time,
             "policy": self.policy.state_dict(), "critic": self.critic.state_dict(),
-            "sampler": self.task.sampler.state_dict(), "generator": self.generator.get_state(), **self._average_state(),
+            "sampler": self.task.sampler.state_dict(), "generator": self.generator.get_state(),
         }
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, path)
-
-    def _average_state(self) -> dict:
-        if self.policy_average is None:
-            return {}
-        return {"policy_average": self.policy_average.state_dict(), "policy_average_iterations": self.average_iterations}
+        if self.policy_average is not None:
+            state.update(policy_average=self.policy_average.state_dict(), policy_average_iterations=self.average_iterations)
+        return state
 
     def resume(self) -> bool:
         """Loads ``<out>/checkpoint.pt``, else ``resume_from``, if present (every rank reads the same file)."""
@@ -454,6 +443,14 @@ class TrackingTrainer:
                          "machine": f"{platform.machine()} x{os.cpu_count()} ({platform.node()})", "ranks": self.world,
                          "device": self.cfg.device, "seed": self.cfg.seed, "config": asdict(self.cfg)},
         }
+
+
+def _save_atomically(state: dict, path: Path) -> None:
+    """Write then rename: a killed run leaves the previous file, never half of one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
 
 
 @torch.no_grad()
