@@ -11,7 +11,8 @@ critic_hidden: [512, 256]
 # policy_lr: 5e-5 up to iteration 3859, then the paper's 2e-5 (at 5e-5 the KL per update was 0.065 and 46% of
 # the samples were clipped, with test success flat at 81-82% over iterations 3380-3782).
 # From iteration 15926: 1e-5 (train success had sat at 95.8-96.5% over iterations 12224-15926 at 2e-5).
-ppo: {steps_per_env: 32, epochs: 2, minibatches: 4, policy_lr: 1.0e-5, critic_lr: 3.0e-4, action_log_std: -2.9}
+# From iteration 23032: 5e-6 (train success had sat at 439-442 of 455 clips over iterations 19219-23031 at 1e-5).
+ppo: {steps_per_env: 32, epochs: 2, minibatches: 4, policy_lr: 5.0e-6, critic_lr: 3.0e-4, action_log_std: -2.9}
 warmstart_env_steps: 150   # x num_envs of PD-to-reference play, cloned before PPO
 warmstart_epochs: 15
 # From iteration 12948: a Polyak average of the policy over ~100 iterations (export it with --weights average).
