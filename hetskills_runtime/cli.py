@@ -77,8 +77,21 @@ def _print_build_summary(summary) -> None:
     console.print(
         f"[bold]{len(summary.entries)} clips[/] ({per_split['train']} train, {per_split['test']} test), "
         f"{summary.minutes_of_motion:.1f} minutes of motion; built {len(summary.built)}, reused {len(summary.reused)}, "
-        f"skipped {len(summary.skipped)}; {summary.seconds:.0f} s"
+        f"skipped {len(summary.skipped)} source files; {summary.seconds:.0f} s"
     )
+    table = Table(title="clips per dataset (a long take counts once as a source, once per segment as clips)", show_edge=False)
+    for col in ("dataset", "sources", "clips", "train", "test", "hours", "with scene"):
+        table.add_column(col, justify="left" if col == "dataset" else "right")
+    for dataset in sorted({e.dataset for e in summary.entries}):
+        rows = [e for e in summary.entries if e.dataset == dataset]
+        # Segments overlap: the hours of a dataset count each take once.
+        takes = {e.take or e.id: e for e in rows}
+        hours = sum(max(r.take_start + r.duration for r in rows if (r.take or r.id) == t) for t in takes) / 3600
+        table.add_row(
+            dataset, str(len(takes)), str(len(rows)), str(sum(e.split == "train" for e in rows)), str(sum(e.split == "test" for e in rows)),
+            f"{hours:.2f}", str(sum(bool(e.scene) for e in rows)),
+        )
+    console.print(table)
     table = Table(title="clips per content", show_edge=False)
     table.add_column("content")
     table.add_column("clips", justify="right")
@@ -103,8 +116,13 @@ def data_check(library: Optional[Path] = LibraryOption) -> None:
     except (FileNotFoundError, ValueError) as exc:
         fail(str(exc))
     groups: dict[str, list] = {}
+    seen: set[str] = set()
     for e in manifest.clips:
-        path = lib / RECORD_DIR / f"{e.id}.npz"
+        source_id = e.take or e.id  # the segments of a take share its record
+        if source_id in seen:
+            continue
+        seen.add(source_id)
+        path = lib / RECORD_DIR / f"{source_id}.npz"
         if path.is_file():
             with np.load(path) as rec:
                 groups.setdefault(e.dataset, []).append({k: rec[k] for k in rec.files})

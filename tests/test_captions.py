@@ -153,8 +153,8 @@ def discovered():
 
 def test_discover_counts_per_dataset(discovered):
     counts = Counter(f.dataset for f in discovered)
-    assert counts == {"bandai-namco-1": 174, "bandai-namco-2-subset": 350, "deepmimic": 20, "cmu-sample": 1}
-    assert len(discovered) == 545
+    assert counts == {"bandai-namco-1": 174, "bandai-namco-2-subset": 350, "deepmimic": 20, "cmu-sample": 1, "lafan1": 27, "samp-unihsi": 68}
+    assert len(discovered) == 545 + 27 + 68
     assert "other" not in counts
 
 
@@ -166,6 +166,8 @@ def test_discover_kinds_and_presets(discovered):
     assert by_ds["bandai-namco-2-subset"] == {("bvh", "bandai_namco", 0.01)}
     assert by_ds["deepmimic"] == {("deepmimic", "deepmimic", 1.0)}
     assert {k for k, _, _ in by_ds["cmu-sample"]} == {"bvh"}
+    assert by_ds["lafan1"] == {("bvh", "lafan1", 0.01)}
+    assert by_ds["samp-unihsi"] == {("poselib", "amp_humanoid", 1.0)}
     for f in discovered:
         assert f.path.is_file(), f.path
         if f.dataset == "deepmimic":
@@ -176,9 +178,10 @@ def test_discover_unique_ids_and_captions(discovered):
     ids = [f.clip_id for f in discovered]
     assert len(set(ids)) == len(ids), [i for i, n in Counter(ids).items() if n > 1]
     for f in discovered:
-        assert f.captions and all(c.strip() for c in f.captions), f.clip_id
+        if f.segment_seconds is None:  # long takes are captioned per segment (not at discovery)
+            assert f.captions and all(c.strip() for c in f.captions), f.clip_id
     prefixes = Counter(f.clip_id.split("_")[0] for f in discovered)
-    assert prefixes == {"bn1": 174, "bn2": 350, "dm": 20, "cmu": 1}
+    assert prefixes == {"bn1": 174, "bn2": 350, "dm": 20, "cmu": 1, "lafan": 27, "samp": 68}
 
 
 def test_discover_bandai_tags_match_file_names(discovered):
@@ -213,7 +216,22 @@ def test_split_deepmimic_and_cmu(discovered):
     dm_test = {f.clip_id for f in discovered if f.dataset == "deepmimic" and f.split == "test"}
     assert dm_test == {"dm_jog", "dm_dance_b", "dm_getup_faceup"}
     assert all(f.split == "train" for f in discovered if f.dataset == "cmu-sample")
-    assert Counter(f.split for f in discovered) == {"test": 70 + 17 + 3, "train": 545 - 90}
+    starter = [f for f in discovered if f.dataset not in ("lafan1", "samp-unihsi")]
+    assert Counter(f.split for f in starter) == {"test": 70 + 17 + 3, "train": 545 - 90}
+
+
+def test_split_lafan1_subject_5_and_samp_ten_percent_per_kind(discovered):
+    lafan = [f for f in discovered if f.dataset == "lafan1"]
+    assert {f.clip_id for f in lafan if f.split == "test"} == {
+        "lafan_fallAndGetUp1_subject5", "lafan_ground1_subject5", "lafan_obstacles1_subject5"}
+    assert all(f.segment_seconds == 10.0 and f.segment_overlap == 1.0 for f in lafan)
+    samp = [f for f in discovered if f.dataset == "samp-unihsi"]
+    assert Counter(f.tags["content"] for f in samp) == {"sit": 39, "lie_down": 18, "reach": 11}
+    for content, count in (("sit", 4), ("lie_down", 2), ("reach", 1)):
+        kind = [f for f in samp if f.tags["content"] == content]
+        expected = sorted(kind, key=lambda f: hashlib.sha1(f.clip_id.encode()).hexdigest())[:count]
+        assert {f.clip_id for f in kind if f.split == "test"} == {f.clip_id for f in expected}
+    assert all(f.fit_chair == (f.tags["content"] == "sit") for f in samp)
 
 
 def test_discover_is_deterministic(discovered):

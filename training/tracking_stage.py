@@ -83,6 +83,8 @@ class Critic(nn.Module):
 class TrackingTrainConfig:
     library: str = ""  # library folder; empty = the default library
     split: str = "train"
+    # Clips whose tags.content is listed are left out (e.g. lie_down: the furniture they lie on is not fitted).
+    exclude_content: list[str] = field(default_factory=list)
     num_envs: int = 64
     iterations: int = 1000
     checkpoint_minutes: float = 5.0
@@ -90,6 +92,9 @@ class TrackingTrainConfig:
     # Committed resume point used when <out>/checkpoint.pt does not exist yet (weights, critic,
     # sampler and counters; no optimiser moments, so Adam restarts).
     resume_from: str = ""
+    # A fine-tune's starting point, used when neither <out>/checkpoint.pt nor resume_from exists yet
+    # (e.g. stage 1's resume point for the broad-library fine-tune): the same kind of file.
+    init_from: str = ""
     seed: int = 0
     backend: str = "mujoco"
     device: str = "cpu"
@@ -156,7 +161,9 @@ class TrackingTrainer:
         if library is None:
             from hetskills_runtime.motion.build import default_library_dir
 
-            library = MotionLibrary(cfg.library or default_library_dir(), split=cfg.split, contact_window=cfg.reward.contact_window)
+            library = MotionLibrary(
+                cfg.library or default_library_dir(), split=cfg.split, contact_window=cfg.reward.contact_window, exclude_content=cfg.exclude_content
+            )
         self.library = library
         task_cfg = TrackingConfig(
             num_envs=cfg.num_envs, backend=cfg.backend, future_frames=cfg.encoder.future_frames, rsi_probability=cfg.rsi_probability,
@@ -212,12 +219,12 @@ class TrackingTrainer:
         return state
 
     def resume(self) -> bool:
-        """Loads ``<out>/checkpoint.pt``, else ``resume_from``, if present (every rank reads the same file)."""
-        path = self.checkpoint_path
-        if not path.is_file():
-            path = Path(self.cfg.resume_from) if self.cfg.resume_from else None
-            if path is None or not path.is_file():
-                return False
+        """Loads ``<out>/checkpoint.pt``, else ``resume_from``, else ``init_from``, the first that exists
+        (every rank reads the same file)."""
+        candidates = [self.checkpoint_path] + [Path(p) for p in (self.cfg.resume_from, self.cfg.init_from) if p]
+        path = next((p for p in candidates if p.is_file()), None)
+        if path is None:
+            return False
         try:
             state = torch.load(path, map_location="cpu", weights_only=False)
         except Exception as exc:  # truncated or foreign file
@@ -254,7 +261,7 @@ class TrackingTrainer:
         if diffs:
             raise ValueError(
                 f"{path}: its networks differ from the config's ({'; '.join(diffs)}); to train these networks from scratch, "
-                f"use a new out folder and --set resume_from="
+                f"use a new out folder and --set resume_from= --set init_from="
             )
 
     def _apply_config_learning_rates(self) -> None:
@@ -438,11 +445,19 @@ class TrackingTrainer:
         if weights == "average":
             weights = f"average (decay {self.cfg.policy_average_decay}, over {self.average_iterations} iterations)"
         return {
-            "data": {"library": portable_path(self.library.folder), "clips": len(self.library), "split": self.cfg.split},
+            "data": {"library": portable_path(self.library.folder), "clips": len(self.library), "split": self.cfg.split,
+                     "datasets": _count_by_dataset(self.library), "exclude_content": list(self.cfg.exclude_content)},
             "training": {"iterations": self.iteration, "weights": weights, "samples": self.samples, "wall_time_s": round(self.wall_time, 1),
                          "machine": f"{platform.machine()} x{os.cpu_count()} ({platform.node()})", "ranks": self.world,
                          "device": self.cfg.device, "seed": self.cfg.seed, "config": asdict(self.cfg)},
         }
+
+
+def _count_by_dataset(library: MotionLibrary) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for e in library.entries:
+        counts[e.dataset] = counts.get(e.dataset, 0) + 1
+    return counts
 
 
 def _save_atomically(state: dict, path: Path) -> None:

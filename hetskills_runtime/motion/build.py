@@ -1,8 +1,10 @@
 """Building a motion library from a folder of source files (``hetskills data build``).
 
-Each source file is imported, retargeted to SMPL (BVH and DeepMimic), measured
+Each source file is imported, retargeted to SMPL (BVH, DeepMimic, poselib), measured
 (:mod:`.quality`), resampled to the library rate and written as ``clips/<id>.npz`` with its
-record ``retarget/<id>.npz``. Files run in worker processes, one torch thread each. The
+record ``retarget/<id>.npz``. A long take (``SourceFile.segment_seconds``) is written as
+overlapping segments ``<id>_s<k>`` that name the take; a sitting clip gets the chair fitted
+from its motion (:mod:`.scene_fit`) in its manifest entry. Files run in worker processes, one torch thread each. The
 manifest is rewritten after every finished clip, so an interrupted build keeps its work;
 a second build reuses every clip whose source digest and importer version are unchanged.
 A file that cannot be imported is skipped with a one-line reason.
@@ -70,6 +72,10 @@ def load_source(sf: SourceFile):
         return bvh_source(parse_bvh(sf.path), unit_scale=sf.unit_scale, name=sf.clip_id, meta=dict(sf.tags))
     if sf.kind == "deepmimic":
         return deepmimic_source(sf.path, sf.character, meta=dict(sf.tags))
+    if sf.kind == "poselib":
+        from .importers.poselib import poselib_source
+
+        return poselib_source(sf.path, meta=dict(sf.tags))
     if sf.kind == "amass":
         from .importers.amass import load_amass
 
@@ -110,10 +116,12 @@ def _joint_map(sf: SourceFile, joint_names: list[str]):
     return found
 
 
-def import_file(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) -> ClipEntry:
-    """Imports one file into ``library``; raises one of IMPORT_ERRORS on bad input."""
+def import_file(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) -> list[ClipEntry]:
+    """Imports one file into ``library`` (one clip, or the segments of a long take); raises one
+    of IMPORT_ERRORS on bad input."""
     import torch
 
+    from .clip import segment_bounds
     from .retarget import SourceMotion, retarget
 
     torch.set_num_threads(1)
@@ -128,28 +136,44 @@ def import_file(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) 
         record_path.unlink(missing_ok=True)
     clip.name, clip.source = sf.clip_id, str(sf.path)
     clip = clip.resample(fps)
-    clip.save(library / CLIP_DIR / f"{sf.clip_id}.npz")
-    return ClipEntry(
-        id=sf.clip_id, file=f"{CLIP_DIR}/{sf.clip_id}.npz", source=str(sf.path), dataset=sf.dataset,
-        captions=sf.captions, caption_spans=sf.caption_spans, tags=dict(sf.tags, source_sha1=file_digest(sf.path), importer_version=str(IMPORTER_VERSION)),
-        split=sf.split, duration=clip.duration, num_frames=clip.num_frames, fps=clip.fps,
-    )
+    scene = []
+    if sf.fit_chair:
+        from .scene_fit import fit_chairs
+
+        scene = fit_chairs(clip, name="chair")
+    tags = dict(sf.tags, source_sha1=file_digest(sf.path), importer_version=str(IMPORTER_VERSION))
+    bounds = segment_bounds(clip.num_frames, clip.fps, sf.segment_seconds, sf.segment_overlap) if sf.segment_seconds else [(0, clip.num_frames)]
+    entries = []
+    for k, (start, end) in enumerate(bounds):
+        segmented = len(bounds) > 1
+        clip_id = f"{sf.clip_id}_s{k:03d}" if segmented else sf.clip_id
+        part = clip.frames(start, end) if segmented else clip
+        part.name = clip_id
+        part.save(library / CLIP_DIR / f"{clip_id}.npz")
+        entries.append(ClipEntry(
+            id=clip_id, file=f"{CLIP_DIR}/{clip_id}.npz", source=str(sf.path), dataset=sf.dataset,
+            captions=sf.captions, caption_spans=sf.caption_spans, tags=tags, split=sf.split,
+            duration=part.duration, num_frames=part.num_frames, fps=part.fps,
+            take=sf.clip_id if segmented else None, take_start=round(start / clip.fps, 6), scene=scene,
+        ))
+    return entries
 
 
-def _worker(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) -> tuple[ClipEntry | None, str | None]:
+def _worker(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) -> tuple[list[ClipEntry] | None, str | None]:
     try:
         return import_file(sf, library, fps, cfg), None
     except IMPORT_ERRORS as exc:
         return None, str(exc).splitlines()[0]
 
 
-def _reusable(entry: ClipEntry | None, sf: SourceFile, library: Path, fps: float) -> bool:
-    return (
-        entry is not None
-        and entry.tags.get("importer_version") == str(IMPORTER_VERSION)
+def _reusable(entries: list[ClipEntry], sf: SourceFile, library: Path, fps: float) -> bool:
+    digest = file_digest(sf.path)
+    return bool(entries) and all(
+        entry.tags.get("importer_version") == str(IMPORTER_VERSION)
         and abs(entry.fps - fps) < 1e-6
         and (library / entry.file).is_file()
-        and entry.tags.get("source_sha1") == file_digest(sf.path)
+        and entry.tags.get("source_sha1") == digest
+        for entry in entries
     )
 
 
@@ -167,17 +191,20 @@ def build_library(cfg: BuildConfig, progress: Callable[[str, int, int], None] | 
         files = [f for f in files if any(f.clip_id == o or f.clip_id.startswith(o) for o in cfg.only)]
     if not files:
         raise FileNotFoundError(f"{cfg.source}: no importable motion files found")
+    old: dict[str, list[ClipEntry]] = {}  # source clip id (the take of a segment) -> its entries
     try:
-        old = {e.id: e for e in Manifest.read(library).clips}
+        for e in Manifest.read(library).clips:
+            old.setdefault(e.take or e.id, []).append(e)
     except (FileNotFoundError, ValueError):
-        old = {}
+        pass
     entries: dict[str, ClipEntry] = {}
     reused, todo = [], []
     for sf in files:
-        entry = old.get(sf.clip_id)
-        if _reusable(entry, sf, library, cfg.fps):
+        previous = old.get(sf.clip_id, [])
+        if _reusable(previous, sf, library, cfg.fps):
             # Labels, captions and split come from the current discovery, not the old manifest.
-            entries[sf.clip_id] = entry.model_copy(update={"captions": sf.captions, "split": sf.split, "dataset": sf.dataset})
+            for entry in previous:
+                entries[entry.id] = entry.model_copy(update={"captions": sf.captions, "split": sf.split, "dataset": sf.dataset})
             reused.append(sf.clip_id)
         else:
             todo.append(sf)
@@ -185,8 +212,11 @@ def build_library(cfg: BuildConfig, progress: Callable[[str, int, int], None] | 
     built: list[str] = []
     order = {sf.clip_id: i for i, sf in enumerate(files)}
 
+    def rank(e: ClipEntry) -> tuple[int, float]:
+        return order.get(e.take or e.id, len(order)), e.take_start
+
     def write_manifest() -> None:
-        ordered = sorted(entries.values(), key=lambda e: order.get(e.id, len(order)))
+        ordered = sorted(entries.values(), key=rank)
         Manifest(fps=cfg.fps, clips=ordered, skipped=skipped).write(library)
 
     done = len(reused)
@@ -202,15 +232,16 @@ def build_library(cfg: BuildConfig, progress: Callable[[str, int, int], None] | 
             results = ((futures[f], f.result()) for f in as_completed(futures))
             _collect(results, entries, built, skipped, write_manifest, progress, done, len(files))
     write_manifest()
-    ordered = sorted(entries.values(), key=lambda e: order.get(e.id, len(order)))
+    ordered = sorted(entries.values(), key=rank)
     return BuildSummary(library, built, reused, skipped, ordered, time.time() - start)
 
 
 def _collect(results, entries, built, skipped, write_manifest, progress, done, total) -> None:
-    for sf, (entry, error) in results:
-        if entry is not None:
-            entries[entry.id] = entry
-            built.append(entry.id)
+    for sf, (made, error) in results:
+        if made is not None:
+            for entry in made:
+                entries[entry.id] = entry
+            built.append(sf.clip_id)
         else:
             skipped.append(SkippedFile(source=str(sf.path), reason=error or "unknown error"))
         write_manifest()

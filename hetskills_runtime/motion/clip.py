@@ -8,6 +8,7 @@ derived by :func:`derive`, once, when a library loads.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -74,6 +75,10 @@ class MotionClip:
         rot = R.quat_slerp(q0, q1, torch.from_numpy(w)[:, None, None]).numpy()
         return MotionClip(fps, root, rot, self.name, self.source, dict(self.meta))
 
+    def frames(self, start: int, end: int) -> "MotionClip":
+        """Frames [start, end) as a clip of their own."""
+        return MotionClip(self.fps, self.root_pos[start:end], self.local_rot[start:end], self.name, self.source, dict(self.meta))
+
     def save(self, path: str | Path) -> None:
         path = Path(path)
         tmp = path.with_name(path.name + ".tmp.npz")
@@ -107,6 +112,25 @@ class MotionClip:
             raise exc if str(exc).startswith(str(path)) else ClipError(f"{path}: {exc}") from exc
         except Exception as exc:  # zipfile, pickle and OS errors of a damaged file
             raise ClipError(f"{path}: cannot read clip ({type(exc).__name__}: {exc})") from exc
+
+
+def segment_bounds(num_frames: int, fps: float, max_seconds: float, overlap_seconds: float) -> list[tuple[int, int]]:
+    """Frame ranges [start, end) cutting a take into equal segments of at most ``max_seconds``
+    that overlap by about ``overlap_seconds``; a take no longer than ``max_seconds`` stays whole."""
+    if not max_seconds > overlap_seconds >= 0:
+        raise ValueError(f"segments need max_seconds > overlap_seconds >= 0, got {max_seconds} and {overlap_seconds}")
+    duration = (num_frames - 1) / fps
+    if duration <= max_seconds:
+        return [(0, num_frames)]
+    count = math.ceil((duration - overlap_seconds) / (max_seconds - overlap_seconds))
+    length = (duration + (count - 1) * overlap_seconds) / count  # <= max_seconds
+    stride = length - overlap_seconds
+    out = []
+    for k in range(count):
+        start = int(round(k * stride * fps))
+        end = num_frames if k == count - 1 else min(num_frames, start + int(round(length * fps)) + 1)
+        out.append((start, end))
+    return out
 
 
 @dataclass

@@ -43,6 +43,12 @@ class ClipEntry(BaseModel):
     duration: float
     num_frames: int
     fps: float
+    take: str | None = Field(None, description="id of the long take this clip is a segment of (None: a whole source file)")
+    take_start: float = Field(0.0, description="where the segment starts in its take (s)")
+    scene: list[dict] = Field(
+        default_factory=list,
+        description="scene objects the clip was captured with (sim.scene object dicts, world frame), e.g. the chair of a sitting clip",
+    )
 
 
 class SkippedFile(BaseModel):
@@ -122,17 +128,24 @@ class MotionLibrary:
     """Clips of a library folder stacked frame-wise into one tensor per quantity."""
 
     def __init__(
-        self, folder: str | Path, split: str | None = None, clip_ids: list[str] | None = None, device: str = "cpu", contact_window: int = 7
+        self, folder: str | Path, split: str | None = None, clip_ids: list[str] | None = None, device: str = "cpu", contact_window: int = 7,
+        exclude_content: tuple[str, ...] | list[str] = (),
     ):
         self.folder = Path(folder)
         self.manifest = Manifest.read(self.folder)
         entries = self.manifest.clips
         if clip_ids is not None:
             entries = [self.manifest.entry(c) for c in clip_ids]
-        elif split is not None:
-            entries = [e for e in entries if e.split == split]
+        else:
+            if split is not None:
+                entries = [e for e in entries if e.split == split]
+            entries = [e for e in entries if e.tags.get("content") not in set(exclude_content)]
         if not entries:
-            raise ValueError(f"{self.folder}: no clips selected (split={split}, clip_ids={clip_ids})")
+            splits = sorted({e.split for e in self.manifest.clips})
+            raise ValueError(
+                f"{self.folder}: no clips selected (split={split}, clip_ids={clip_ids}, exclude_content={list(exclude_content)}); "
+                f"the library has {len(self.manifest.clips)} clips in split(s): {', '.join(splits) or 'none'}"
+            )
         self.entries = entries
         self.clips = [MotionClip.load(self.folder / e.file) for e in entries]
         self.contact_window = contact_window

@@ -44,7 +44,36 @@ DEEPMIMIC = JointMap(
     },
 )
 
-PRESETS: dict[str, JointMap] = {m.name: m for m in (BANDAI_NAMCO, CMU, DEEPMIMIC)}
+# LAFAN1 (Ubisoft La Forge): Hips, Spine/Spine1/Spine2, Neck, Head, <Side>Shoulder/Arm/ForeArm/Hand,
+# <Side>UpLeg/Leg/Foot/Toe. Its three spine joints stand for SMPL's Torso, Spine and Chest.
+LAFAN1 = JointMap(
+    "lafan1",
+    {
+        "Pelvis": "Hips",
+        "L_Hip": "LeftUpLeg", "L_Knee": "LeftLeg", "L_Ankle": "LeftFoot", "L_Toe": "LeftToe",
+        "R_Hip": "RightUpLeg", "R_Knee": "RightLeg", "R_Ankle": "RightFoot", "R_Toe": "RightToe",
+        "Torso": "Spine", "Spine": "Spine1", "Chest": "Spine2", "Neck": "Neck", "Head": "Head",
+        "L_Thorax": "LeftShoulder", "L_Shoulder": "LeftArm", "L_Elbow": "LeftForeArm", "L_Wrist": "LeftHand",
+        "R_Thorax": "RightShoulder", "R_Shoulder": "RightArm", "R_Elbow": "RightForeArm", "R_Wrist": "RightHand",
+    },
+)
+
+# The 15-body AMP / DeepMimic humanoid of poselib files (ASE, AMP, CALM, UniHSI, ProtoMotions).
+# It has no toes and no head end: the poselib importer adds virtual ``<side>_toe`` and
+# ``head_top`` joints (see importers/poselib.py), as the DeepMimic importer does.
+AMP_HUMANOID = JointMap(
+    "amp_humanoid",
+    {
+        "Pelvis": "pelvis",
+        "L_Hip": "left_thigh", "L_Knee": "left_shin", "L_Ankle": "left_foot", "L_Toe": "left_toe",
+        "R_Hip": "right_thigh", "R_Knee": "right_shin", "R_Ankle": "right_foot", "R_Toe": "right_toe",
+        "Spine": "torso", "Neck": "head", "Head": "head_top",
+        "L_Shoulder": "left_upper_arm", "L_Elbow": "left_lower_arm", "L_Wrist": "left_hand",
+        "R_Shoulder": "right_upper_arm", "R_Elbow": "right_lower_arm", "R_Wrist": "right_hand",
+    },
+)
+
+PRESETS: dict[str, JointMap] = {m.name: m for m in (BANDAI_NAMCO, CMU, DEEPMIMIC, LAFAN1, AMP_HUMANOID)}
 
 
 def preset(name: str) -> JointMap:

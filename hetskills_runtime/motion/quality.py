@@ -82,7 +82,9 @@ class DatasetQuality:
     heel_lift_mean_cm: float  # nan when no record has it (built before heel lift was measured)
 
 
-TARGET_MEAN_ERROR_CM = {"bandai-namco-1": 3.0, "bandai-namco-2-subset": 3.0, "deepmimic": 4.0, "cmu-sample": 4.0}
+TARGET_MEAN_ERROR_CM = {
+    "bandai-namco-1": 3.0, "bandai-namco-2-subset": 3.0, "deepmimic": 4.0, "cmu-sample": 4.0, "lafan1": 3.0, "samp-unihsi": 4.0,
+}
 TARGET_PENETRATION_CM = 2.0
 
 

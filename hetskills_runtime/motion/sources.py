@@ -2,8 +2,12 @@
 
 Known layouts (see ``shared/data/README.md``): ``bandai-namco-1/``, ``bandai-namco-2-subset/``
 (BVH + a label JSON beside each file), ``deepmimic/`` (``motions/*.txt`` +
-``characters/humanoid3d.txt``), ``cmu-sample/`` (CMU BVH). Any other ``*.bvh`` under the root
-is imported with the joint-map preset its joint names match, any other ``*.npz`` as AMASS.
+``characters/humanoid3d.txt``), ``cmu-sample/`` (CMU BVH), ``lafan1/`` (LAFAN1 BVH takes,
+subject 5 is test), ``samp-unihsi/clips/`` (poselib ``SkeletonMotion`` npy on the AMP humanoid:
+sit, lie-down and reaching clips; a fixed 10% of each kind is test). Long takes of the last two
+are cut into overlapping segments at build time (:attr:`SourceFile.segment_seconds`). Any other
+``*.bvh`` under the root is imported with the joint-map preset its joint names match, any other
+``*.npz`` as AMASS.
 """
 
 from __future__ import annotations
@@ -19,6 +23,12 @@ BANDAI_1 = "bandai-namco-1"
 BANDAI_2 = "bandai-namco-2-subset"
 DEEPMIMIC = "deepmimic"
 CMU = "cmu-sample"
+LAFAN1 = "lafan1"
+SAMP_UNIHSI = "samp-unihsi"
+LAFAN1_TEST_SUBJECT = "subject5"  # the dataset's own test subject
+SAMP_TEST_FRACTION = 0.1
+SEGMENT_SECONDS = 10.0  # long takes become segments of at most this length ...
+SEGMENT_OVERLAP = 1.0  # ... overlapping by this much
 DEEPMIMIC_TEST = ("jog", "dance_b", "getup_faceup")
 BANDAI_1_TEST_FRACTION = 0.1
 
@@ -27,7 +37,7 @@ BANDAI_1_TEST_FRACTION = 0.1
 class SourceFile:
     path: Path
     dataset: str
-    kind: str  # "bvh" | "deepmimic" | "amass" | "samp" | "humanml3d"
+    kind: str  # "bvh" | "deepmimic" | "amass" | "samp" | "humanml3d" | "poselib"
     clip_id: str
     preset: str | None = None
     unit_scale: float = 0.01
@@ -38,6 +48,9 @@ class SourceFile:
     humanml3d: tuple | None = None  # (IndexRow, output name, mirror?, HumanML3D root) of one cut
     caption_spans: list[list[float]] = field(default_factory=list)  # seconds, per caption (HumanML3D)
     joint_map: Path | None = None  # YAML joint map for a BVH that matches no preset
+    segment_seconds: float | None = None  # cut the imported clip into segments of at most this length
+    segment_overlap: float = SEGMENT_OVERLAP
+    fit_chair: bool = False  # a sitting clip: fit the chair it sits on (motion/scene_fit.py)
 
 
 def file_digest(path: Path) -> str:
@@ -107,6 +120,53 @@ def _cmu(root: Path) -> list[SourceFile]:
     return out
 
 
+def _lafan1(root: Path) -> list[SourceFile]:
+    out = []
+    for bvh in sorted((root / LAFAN1).glob("*.bvh")):
+        theme, _, subject = bvh.stem.rpartition("_")
+        content = theme.rstrip("0123456789")  # dance1 -> dance, fallAndGetUp2 -> fallAndGetUp
+        out.append(
+            SourceFile(
+                bvh, LAFAN1, "bvh", f"lafan_{bvh.stem}", "lafan1", 0.01,
+                {"content": content, "theme": theme, "subject": subject},
+                split="test" if subject == LAFAN1_TEST_SUBJECT else "train",
+                segment_seconds=SEGMENT_SECONDS,
+            )
+        )
+    return out
+
+
+def samp_content(stem: str) -> tuple[str, str]:
+    """(content, short name) of a samp-unihsi clip file stem: sit, lie_down or reach."""
+    if stem.endswith("_reaching"):
+        short = stem.split("_001_")[0]  # s2_mediaroom2_desk_2_mediaroom2_0_001_reaching_001_reaching -> s2_mediaroom2_desk_2_mediaroom2_0
+        return "reach", f"reach_{short}"
+    if stem.startswith("lie_down"):
+        return "lie_down", stem
+    return "sit", stem
+
+
+def _samp_unihsi(root: Path) -> list[SourceFile]:
+    out = []
+    for npy in sorted((root / SAMP_UNIHSI / "clips").glob("*.npy")):
+        content, short = samp_content(npy.stem)
+        tags = {"content": content}
+        if content == "sit":
+            tags["object"] = "armchair" if npy.stem.startswith("armchair") else "chair"
+        out.append(
+            SourceFile(
+                npy, SAMP_UNIHSI, "poselib", f"samp_{short}", "amp_humanoid", 1.0, tags,
+                segment_seconds=SEGMENT_SECONDS, fit_chair=content == "sit",
+            )
+        )
+    # A fixed 10% of each kind: the clips with the smallest sha1(clip id).
+    for content in sorted({f.tags["content"] for f in out}):
+        pool = sorted((f for f in out if f.tags["content"] == content), key=lambda f: hashlib.sha1(f.clip_id.encode()).hexdigest())
+        for f in pool[: max(1, round(SAMP_TEST_FRACTION * len(pool)))]:
+            f.split = "test"
+    return out
+
+
 def _known_contents() -> set[str]:
     from .captions import CONTENT_PHRASES
 
@@ -154,6 +214,10 @@ def discover(root: str | Path) -> list[SourceFile]:
     if (root / CMU).is_dir():
         files += _cmu(root)
     assign_bandai_1_test(files)
+    if (root / LAFAN1).is_dir():
+        files += _lafan1(root)
+    if (root / SAMP_UNIHSI / "clips").is_dir():
+        files += _samp_unihsi(root)
     files += _generic(root, {f.path for f in files} | {f.character for f in files if f.character})
     return files
 

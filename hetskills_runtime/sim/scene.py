@@ -214,7 +214,9 @@ class Chair(SceneObject):
         """World direction a seated character faces (unit, horizontal)."""
         return (math.cos(self.yaw), math.sin(self.yaw), 0.0)
 
-    def mjcf(self) -> str:
+    def mjcf(self, mocap: bool = False) -> str:
+        """The chair's body; ``mocap`` makes it a mocap body, which the simulator can move between
+        episodes (the clip chairs of a tracking world) while it stays immovable to contacts."""
         d, w = self.seat_size
         h, t, bt, lw = self.seat_height, CHAIR_SEAT_THICKNESS, CHAIR_BACK_THICKNESS, CHAIR_LEG_WIDTH
         n = self.name
@@ -234,8 +236,9 @@ class Chair(SceneObject):
                 f'<geom name="{n}_leg{i}" type="box" pos="{_fmt(sx * (d / 2 - lw / 2), sy * (w / 2 - lw / 2), leg_h / 2)}" '
                 f'size="{_fmt(lw / 2, lw / 2, leg_h / 2)}" {contact} {rgba}/>'
             )
+        mocap_attr = ' mocap="true"' if mocap else ""
         return (
-            f'<body name="{n}" pos="{_fmt(*self.position)}" quat="{_fmt(*_yaw_quat(self.yaw))}">'
+            f'<body name="{n}" pos="{_fmt(*self.position)}" quat="{_fmt(*_yaw_quat(self.yaw))}"{mocap_attr}>'
             + "".join(geoms)
             + f"{self._site()}</body>"
         )

@@ -12,43 +12,19 @@ other reference is refused with a :class:`ClipError`.
 
 from __future__ import annotations
 
-import io
 import pickle
 from pathlib import Path
 
 from ..clip import ClipError, MotionClip
+from . import restricted_pickle
 from .smpl_pose import Up, check_framerate, check_pose_arrays, smpl_pose_to_clip
 
 SAMP_KEYS = ("pose_est_fullposes", "pose_est_trans", "mocap_framerate")
 _EXPECTED = "a SAMP file has pose_est_fullposes, pose_est_trans and mocap_framerate"
 
-_ALLOWED_GLOBALS = {
-    ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy._core.multiarray", "scalar"),
-    ("numpy", "ndarray"),
-    ("numpy", "dtype"),
-    ("collections", "OrderedDict"),
-    ("_codecs", "encode"),  # Python-3 protocol-2 pickles of bytes
-}
-
-
-class _NumpyOnlyUnpickler(pickle.Unpickler):
-    """Unpickler that resolves only the globals in ``_ALLOWED_GLOBALS``."""
-
-    def find_class(self, module: str, name: str) -> object:
-        if module.startswith("numpy.core"):  # pickles written before numpy 2
-            module = "numpy._core" + module[len("numpy.core"):]
-        if (module, name) not in _ALLOWED_GLOBALS:
-            raise pickle.UnpicklingError(f"refers to {module}.{name}, which a pickle of numpy arrays does not need")
-        return super().find_class(module, name)
-
 
 def _unpickle(path: Path) -> object:
-    raw = path.read_bytes()
-    try:
-        return _NumpyOnlyUnpickler(io.BytesIO(raw)).load()
-    except UnicodeDecodeError:  # a Python-2 pickle: str objects hold raw bytes
-        return _NumpyOnlyUnpickler(io.BytesIO(raw), encoding="latin1").load()
+    return restricted_pickle.loads(path.read_bytes())
 
 
 def _read_dict(path: Path) -> dict:

@@ -1,0 +1,140 @@
+"""Fitting the furniture a clip was captured with from the motion alone.
+
+The SAMP-derived sitting clips carry no chair. Where the character sits, the seat must be:
+
+- **seated frames**: the pelvis within ``seated_margin`` of its lowest height in the clip and
+  moving slower than ``seated_speed``; runs of them shorter than ``min_seated_seconds`` are
+  dropped, and runs whose pelvis rests more than ``same_seat_distance`` apart are different seats;
+- **seat height**: the median, over a run, of the lowest point of the humanoid's pelvis and
+  thigh geoms (exact capsule geometry of the simulated humanoid), less ``seat_clearance``;
+- **yaw**: the pelvis heading while seated (the sitter faces the chair's ``forward``);
+- **position**: the backrest's inner face ``back_clearance`` behind the rearmost point of the
+  pelvis and trunk geoms, so the seat lies under the thighs and a leaning sitter meets the back.
+
+The result is a list of :class:`~..sim.scene.Chair` dicts in the clip's world frame, stored in
+the clip's manifest entry (``scene``) and loaded into the training and evaluation worlds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import mujoco
+import numpy as np
+import torch
+
+from ..character import rotations as R
+from ..character.kinematics import local_rot_to_hinges
+from ..character.mjcf import humanoid_mjcf
+from ..character.skeleton import BODY_NAMES
+from .clip import MotionClip
+
+# The fixed chair geometry the simulator uses for clip chairs (sim/scene.py Chair defaults).
+SEAT_DEPTH = 0.45
+BACK_THICKNESS = 0.05
+
+
+@dataclass(frozen=True)
+class ChairFitConfig:
+    seated_margin: float = 0.06  # m above the clip's lowest pelvis height
+    seated_speed: float = 0.25  # m/s, pelvis horizontal speed
+    min_seated_seconds: float = 1.0
+    same_seat_distance: float = 0.3  # m between the pelvis rest points of two runs
+    seat_clearance: float = 0.01  # m: the seat a little below the thighs, never above them
+    back_clearance: float = 0.03  # m between the trunk and the backrest
+    min_drop: float = 0.25  # m: the lowest pelvis height must be this far below the clip's highest
+
+
+@lru_cache(maxsize=1)
+def _model() -> tuple[mujoco.MjModel, np.ndarray, list[int], list[int]]:
+    m = mujoco.MjModel.from_xml_string(humanoid_mjcf())
+    hinges = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{b}_{a}")] for b in BODY_NAMES[1:] for a in "xyz"])
+    body = {name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name) for name in BODY_NAMES}
+    seat_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] in {body["Pelvis"], body["L_Hip"], body["R_Hip"]}]
+    trunk_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] in {body[b] for b in ("Pelvis", "Torso", "Spine", "Chest")}]
+    return m, hinges, seat_geoms, trunk_geoms
+
+
+def _extent(d: mujoco.MjData, m: mujoco.MjModel, geom: int, direction: np.ndarray) -> float:
+    """How far geom ``geom`` reaches along unit ``direction`` (max of x . direction over the geom)."""
+    centre = d.geom_xpos[geom]
+    size = m.geom_size[geom]
+    axes = d.geom_xmat[geom].reshape(3, 3)
+    kind = m.geom_type[geom]
+    if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        return float(centre @ direction + abs(axes[:, 2] @ direction) * size[1] + size[0])
+    if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return float(centre @ direction + size[0])
+    if kind == mujoco.mjtGeom.mjGEOM_BOX:
+        return float(centre @ direction + np.abs(axes.T @ direction) @ size[:3])
+    return float(centre @ direction)
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) of each run of True."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
+
+
+def _heading(root_rot: np.ndarray) -> np.ndarray:
+    """Yaw (rad) of the pelvis' forward (+x) axis, per frame."""
+    forward = R.quat_rotate(torch.from_numpy(root_rot).double(), torch.tensor([1.0, 0.0, 0.0], dtype=torch.float64).expand(len(root_rot), 3))
+    return torch.atan2(forward[:, 1], forward[:, 0]).numpy()
+
+
+def seated_runs(clip: MotionClip, cfg: ChairFitConfig | None = None) -> list[tuple[int, int]]:
+    """Frame ranges [start, end) in which the clip sits (see the module docstring)."""
+    cfg = cfg or ChairFitConfig()
+    z = clip.root_pos[:, 2]
+    if z.max() - z.min() < cfg.min_drop:
+        return []
+    speed = np.zeros(len(z))
+    speed[1:] = np.linalg.norm(np.diff(clip.root_pos[:, :2], axis=0), axis=1) * clip.fps
+    mask = (z < z.min() + cfg.seated_margin) & (speed < cfg.seated_speed)
+    return [(a, b) for a, b in _runs(mask) if (b - a) / clip.fps >= cfg.min_seated_seconds]
+
+
+def fit_chairs(clip: MotionClip, cfg: ChairFitConfig | None = None, name: str = "chair") -> list[dict]:
+    """The chairs the clip sits on, as :class:`~..sim.scene.Chair` field dicts (world frame)."""
+    cfg = cfg or ChairFitConfig()
+    runs = seated_runs(clip, cfg)
+    if not runs:
+        return []
+    m, hinge_adr, seat_geoms, trunk_geoms = _model()
+    d = mujoco.MjData(m)
+    hinges = local_rot_to_hinges(torch.from_numpy(clip.local_rot).double()).numpy()
+    heading = _heading(clip.local_rot[:, 0])
+    seats: list[dict] = []  # merged per seat: frames, rest points
+    for a, b in runs:
+        rest = np.median(clip.root_pos[a:b, :2], axis=0)
+        seat = next((s for s in seats if np.linalg.norm(s["rest"] - rest) < cfg.same_seat_distance), None)
+        if seat is None:
+            seats.append({"rest": rest, "frames": list(range(a, b))})
+        else:
+            seat["frames"] += list(range(a, b))
+    chairs = []
+    for k, seat in enumerate(seats):
+        frames = np.asarray(seat["frames"])
+        yaw = float(np.angle(np.exp(1j * heading[frames]).mean()))
+        forward = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        lowest, rear = [], []
+        for f in frames[:: max(1, len(frames) // 60)]:  # about 60 frames per seat suffice for medians
+            d.qpos[:3] = clip.root_pos[f]
+            d.qpos[3:7] = clip.local_rot[f, 0]
+            d.qpos[hinge_adr] = hinges[f]
+            mujoco.mj_kinematics(m, d)
+            lowest.append(min(-_extent(d, m, g, np.array([0.0, 0.0, -1.0])) for g in seat_geoms))
+            pelvis = clip.root_pos[f]
+            rear.append(max(_extent(d, m, g, -forward) + pelvis @ forward for g in trunk_geoms))
+        seat_height = float(np.median(lowest)) - cfg.seat_clearance
+        back_face = float(np.percentile(rear, 95)) + cfg.back_clearance  # distance behind the pelvis
+        pelvis_xy = np.median(clip.root_pos[frames, :2], axis=0)
+        centre = pelvis_xy + forward[:2] * (SEAT_DEPTH / 2 - BACK_THICKNESS - back_face)
+        chairs.append({
+            "kind": "chair", "name": f"{name}{k}" if len(seats) > 1 else name,
+            "position": [round(float(centre[0]), 4), round(float(centre[1]), 4), 0.0],
+            "yaw": round(yaw, 4), "seat_height": round(seat_height, 4),
+        })
+    return chairs
