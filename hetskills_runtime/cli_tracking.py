@@ -50,6 +50,8 @@ def eval_tracking(
     record: bool = typer.Option(False, "--record", help="store the summary in the evaluated tracking manifest (metrics.<split>_<steps>step)"),
     action_noise: float = typer.Option(0.0, "--action-noise", min=0.0, help="Gaussian noise (rad) on every PD target: a robustness probe (training uses 0.055)"),
     seed: int = typer.Option(0, "--seed", help="seed of --action-noise"),
+    dataset: Optional[list[str]] = typer.Option(None, "--dataset", help="only the clips of this dataset (repeatable), e.g. lafan1"),
+    exclude_content: Optional[list[str]] = typer.Option(None, "--exclude-content", help="leave out clips of this content (repeatable), e.g. lie_down"),
 ) -> None:
     """Track every clip of a split (or the --clip ones) from its first frame, deterministic unless
     --action-noise: success rate (mean body error never above 0.5 m) and MPJPE."""
@@ -68,8 +70,8 @@ def eval_tracking(
             fail(f"--by must be one of {', '.join(GROUP_KEYS)}, got '{key}'")
     if record and checkpoint is not None:
         fail("--record stores the metrics in a skill folder's tracking manifest; it does not apply to --checkpoint")
-    if record and (clip or action_noise):
-        fail("--record stores a whole split's deterministic metrics; it does not apply with --clip or --action-noise")
+    if record and (clip or action_noise or dataset or exclude_content):
+        fail("--record stores a whole split's deterministic metrics; it does not apply with --clip, --action-noise, --dataset or --exclude-content")
     policy, source = _tracking_policy(skills, checkpoint)
     try:
         if clip:
@@ -77,6 +79,20 @@ def eval_tracking(
             outside = next((e for e in lib.entries if e.split != split), None) if split is not None else None
             if outside is not None:
                 fail(f"--clip {outside.id} is in the {outside.split} split, not {split}")
+        elif dataset or exclude_content:
+            from .motion.library import Manifest
+
+            split = split or "test"
+            entries = Manifest.read(library_dir(library)).clips
+            known = sorted({e.dataset for e in entries})
+            unknown = [d for d in dataset or [] if d not in known]
+            if unknown:
+                fail(f"--dataset {', '.join(unknown)}: not in the library; its datasets: {', '.join(known)}")
+            ids = [e.id for e in entries if e.split == split and (not dataset or e.dataset in dataset)
+                   and e.tags.get("content") not in set(exclude_content or [])]
+            if not ids:
+                fail(f"no {split} clips of dataset(s) {', '.join(dataset or known)} outside content {', '.join(exclude_content or [])}")
+            lib = MotionLibrary(library_dir(library), clip_ids=ids)
         else:
             split = split or "test"
             lib = MotionLibrary(library_dir(library), split=split)
@@ -152,7 +168,13 @@ def track(
         options = RenderOptions(width=width, height=height, fps=1.0 / dt)
     except ValueError as exc:
         fail(str(exc))
-    with ClipRenderer(options) as renderer:
+    model = None
+    if lib.entries[0].scene:  # the clip's chair, where the tracking world had it
+        from .sim.model import SimModel
+        from .sim.scene import Scene
+
+        model = SimModel(getattr(policy, "sim_config", None) or SimConfig(), Scene.model_validate({"objects": lib.entries[0].scene})).mj
+    with ClipRenderer(options, model) as renderer:
         path = write_mp4((renderer.frame(s, ghost_qpos=r, dt=dt) for s, r in zip(sim_q, ref_q)), out, 1.0 / dt)
     failed = err.max() > 0.5
     console.print(

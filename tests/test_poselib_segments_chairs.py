@@ -162,3 +162,23 @@ def test_tracking_world_moves_each_envs_chairs_to_its_clip():
     np.testing.assert_allclose(mocap[1], [1.0, 2.0, 0.4 - 0.45], atol=1e-6)
     np.testing.assert_allclose(mocap[2], mocap[1])
     task.close()
+
+
+def test_seated_share_counts_reference_seated_frames_with_the_pelvis_on_the_seat():
+    from hetskills_runtime.motion.scene_fit import seated_on
+    from training.eval_tracking import _seated_result
+
+    frames = 11
+    rot = np.zeros((frames, 24, 4), np.float32)
+    rot[..., 0] = 1
+    pos = np.zeros((frames, 3), np.float32)
+    pos[:, 2] = [0.95] * 3 + [0.56] * 8  # stands for 3 frames, then sits on a 0.4 m seat
+    seated = seated_on(MotionClip(30.0, pos, rot, "sit"), seat_height=0.4)
+    assert seated.tolist() == [False] * 3 + [True] * 8
+    # 10 tracked steps (frames 1..10); the pelvis drifts 0.3 m away on the last two seated frames.
+    distance = [0.02] * 8 + [0.3, 0.3]
+    result = _seated_result(seated, distance)
+    assert result == {"seated_frames": 8, "seated_pelvis_ok": 6 / 8}
+    # A fault after 5 steps: the seated frames it never reached count as off the seat.
+    assert _seated_result(seated, [0.02] * 5) == {"seated_frames": 8, "seated_pelvis_ok": 3 / 8}  # frames 3-5 reached
+    assert _seated_result(None, distance) == {}

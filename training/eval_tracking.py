@@ -41,6 +41,7 @@ from skill_library.tracking import duplicate_first_frame
 from .tracking_stage import TrackingPolicy
 
 FAILURE_DISTANCE = 0.5  # m, mean body error (paper)
+SEATED_PELVIS_DISTANCE = 0.1  # m: the pelvis on the seat where the reference sits
 ERROR_PARTS = ("root_relative_mm", "root_drift_mm", "root_height_mm")
 
 
@@ -57,6 +58,15 @@ class ClipResult:
     root_height_mm: float = float("nan")  # mean signed root height offset (negative: lower than the reference)
     dataset: str = ""  # the library entry's dataset and content tag (what `TrackingEval.groups` groups by)
     content: str = ""
+    # Clips with a chair: the reference's seated frames, and the share of them with the pelvis within
+    # SEATED_PELVIS_DISTANCE of its reference (sat down on the seat, not beside or above it).
+    seated_frames: int = 0
+    seated_pelvis_ok: float = float("nan")
+
+    @property
+    def sat(self) -> bool:
+        """Sat on the seat: the pelvis where the reference's was on >= 90% of the seated frames."""
+        return self.seated_frames > 0 and self.seated_pelvis_ok >= 0.9
 
 
 GROUP_KEYS = ("dataset", "content")
@@ -173,8 +183,10 @@ class TrackingEval:
         if math.isfinite(self.mpjpe_success_mm) and parts:
             succ += (f": root-relative {parts['root_relative_mm']:.0f} mm, root drift {parts['root_drift_mm']:.0f} mm, "
                      f"root height {parts['root_height_mm']:+.0f} mm")
+        chairs = [c for c in self.clips if c.seated_frames > 0]
+        seated = f"; sat on the seat in {sum(c.sat for c in chairs)}/{len(chairs)} chair clips" if chairs else ""
         return (f"{self.split} split, {self.steps}-step inference: success {100 * self.success_rate:.1f}% ({ok}/{len(self.clips)} clips), "
-                f"MPJPE {self.mpjpe_mm:.1f} mm (successful clips {succ}); {self.wall_time_s:.1f} s")
+                f"MPJPE {self.mpjpe_mm:.1f} mm (successful clips {succ}){seated}; {self.wall_time_s:.1f} s")
 
 
 # -- acting ----------------------------------------------------------------------------
@@ -237,11 +249,13 @@ def evaluate_tracking(
     slot = [-1] * n  # clip index each env is tracking, -1 when idle
     errors: list[list[float]] = [[] for _ in range(n)]
     parts: list[list[tuple[float, float, float]]] = [[] for _ in range(n)]  # (root-relative, drift, height) in m
+    root_offsets: list[list[float]] = [[] for _ in range(n)]
+    seated = [_seated_frames(library, c) for c in range(n_clips)]  # per clip: (T,) reference frames on a chair, or None
 
     def begin(envs: list[int]) -> Tensor:
         clips = [pending.pop(0) for _ in envs]
         for e, c in zip(envs, clips):
-            slot[e], errors[e], parts[e] = c, [], []
+            slot[e], errors[e], parts[e], root_offsets[e] = c, [], [], []
         return task.reset(torch.tensor(envs), torch.tensor(clips), torch.zeros(len(envs))).flat()
 
     def finish(e: int, faulted: bool) -> None:
@@ -254,6 +268,7 @@ def evaluate_tracking(
             mpjpe_mm=float(err.mean() * 1000) if len(err) else 0.0, max_error_m=max_err, faulted=faulted,
             root_relative_mm=float(relative), root_drift_mm=float(drift), root_height_mm=float(height),
             dataset=library.entries[slot[e]].dataset, content=library.entries[slot[e]].tags.get("content", ""),
+            **_seated_result(seated[slot[e]], root_offsets[e]),
         )
         slot[e] = -1
         if progress is not None:
@@ -270,6 +285,7 @@ def evaluate_tracking(
             err, fault = info["mean_body_error"].tolist(), info["faulted"].tolist()
             offset = info["root_offset"]
             frame_parts = torch.stack([info["root_relative_error"], offset[:, :2].norm(dim=-1), offset[:, 2]], -1).tolist()
+            root_distance = offset.norm(dim=-1).tolist()
             done = set(info["done_ids"].tolist()) if "done_ids" in info else set()
             restart = []
             for e in range(n):
@@ -280,6 +296,7 @@ def evaluate_tracking(
                 else:
                     errors[e].append(err[e])
                     parts[e].append(frame_parts[e])
+                    root_offsets[e].append(root_distance[e])
                     if e in done:  # truncated at the clip end (the task already reset it elsewhere)
                         finish(e, False)
                 if slot[e] < 0 and pending:
@@ -295,6 +312,33 @@ def evaluate_tracking(
     if action_noise > 0:
         extra.update(action_noise=action_noise, seed=seed)
     return TrackingEval.from_clips(split, steps, results, time.perf_counter() - start, extra)
+
+
+def _seated_frames(library: MotionLibrary, index: int) -> np.ndarray | None:
+    """Frames of clip ``index`` in which its reference sits on one of its chairs (None: no chair)."""
+    chairs = [o for o in library.entries[index].scene if o.get("kind") == "chair"]
+    if not chairs:
+        return None
+    from hetskills_runtime.motion.scene_fit import seated_on
+
+    clip = library.clips[index]
+    return np.any([seated_on(clip, float(c.get("seat_height", 0.45))) for c in chairs], axis=0)
+
+
+def _seated_result(seated: np.ndarray | None, root_distance: list[float]) -> dict:
+    """ClipResult's seated fields. Step k of an episode tracks reference frame k + 1 (control rate =
+    clip rate); frames after a fault count as off the seat."""
+    if seated is None:
+        return {}
+    seated = seated.copy()
+    seated[0] = False  # the start frame is the reference itself
+    frames = int(seated.sum())
+    if frames == 0:
+        return {"seated_frames": 0}
+    distance = np.full(len(seated), np.inf)
+    tracked = np.asarray(root_distance[: len(seated) - 1], dtype=np.float64)
+    distance[1 : len(tracked) + 1] = tracked
+    return {"seated_frames": frames, "seated_pelvis_ok": float((distance[seated] <= SEATED_PELVIS_DISTANCE).mean())}
 
 
 def _library_split(library: MotionLibrary) -> str:

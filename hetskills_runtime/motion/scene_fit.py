@@ -96,6 +96,16 @@ def seated_runs(clip: MotionClip, cfg: ChairFitConfig | None = None) -> list[tup
     return [(a, b) for a, b in _runs(mask) if (b - a) / clip.fps >= cfg.min_seated_seconds]
 
 
+def seated_on(clip: MotionClip, seat_height: float, cfg: ChairFitConfig | None = None, above_seat: float = 0.22) -> np.ndarray:
+    """(T,) frames in which the clip sits on a seat of ``seat_height``: the pelvis less than
+    ``above_seat`` above it (seated: about 0.16 m; standing: 0.5 m) and slow. Works on a segment
+    that starts or ends seated, where :func:`seated_runs` has no standing height to compare."""
+    cfg = cfg or ChairFitConfig()
+    speed = np.zeros(clip.num_frames)
+    speed[1:] = np.linalg.norm(np.diff(clip.root_pos[:, :2], axis=0), axis=1) * clip.fps
+    return (clip.root_pos[:, 2] < seat_height + above_seat) & (speed < cfg.seated_speed)
+
+
 def fit_chairs(clip: MotionClip, cfg: ChairFitConfig | None = None, name: str = "chair") -> list[dict]:
     """The chairs the clip sits on, as :class:`~..sim.scene.Chair` field dicts (world frame)."""
     cfg = cfg or ChairFitConfig()
