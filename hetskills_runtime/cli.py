@@ -292,8 +292,9 @@ def validate(
     library: Optional[Path] = LibraryOption,
 ) -> None:
     """Validate programs without simulating: schema and models (exit 2 with located one-line
-    messages when invalid), then the compile checks: skills with no checkpoint yet, unknown clips
-    (exit 1 when a valid program cannot run here yet). 'ok' for a program that can run."""
+    messages when invalid), then the compile checks exec makes: skills with no checkpoint yet or a
+    damaged one (loaded and verified), unknown clips (exit 1 when a valid program cannot run here
+    yet). 'ok' for a program that can run."""
     from .program.compile import runnable_problems
     from .program.validate import ProgramError, validate_file
 
@@ -417,17 +418,20 @@ def exec_program(
     """Run a skill program: one simulation, the shared decoder, the units' encoders swapped in turn."""
     import json
 
-    from skill_library.checkpoints import CheckpointError
-
     from .program.compile import CompileError, compile_program
     from .program.executor import ProgramExecutor
     from .program.validate import ProgramError, validate_file
     from .record.mcap_recorder import McapRecorder
+    from .sim.backend import check_backend
 
+    try:
+        check_backend(backend)
+    except ValueError as exc:
+        fail(f"--backend: {exc}")
     try:
         program = validate_file(program_file)
         plan = compile_program(program, skills_root=skills, library_dir=library_dir(library))
-    except (ProgramError, CompileError, CheckpointError) as exc:
+    except (ProgramError, CompileError) as exc:
         for line in str(exc).splitlines():
             err_console.print(line, markup=False, highlight=False, soft_wrap=True)
         raise typer.Exit(2)

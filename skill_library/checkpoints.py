@@ -182,9 +182,11 @@ def read_manifest(path: Path | str) -> dict[str, Any]:
         raise CheckpointError(f"{manifest_path}: manifest not found")
     try:
         manifest = json.loads(manifest_path.read_text())
+    except OSError as e:
+        raise CheckpointError(f"{manifest_path}: cannot read the manifest ({e.strerror or e})") from e
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise CheckpointError(f"{manifest_path}: manifest is not valid JSON ({e}); re-export or re-download it") from e
-    validate_manifest(manifest, manifest_path.name)
+        raise CheckpointError(f"{manifest_path}: manifest is damaged (not valid JSON: {e}); re-export or re-download it") from e
+    validate_manifest(manifest, str(manifest_path))
     return manifest
 
 
@@ -219,13 +221,16 @@ def load_module(
     if not weights_path.is_file():
         raise CheckpointError(f"{weights_path}: weights file not found (its manifest {manifest_path.name} exists)")
 
-    blob = weights_path.read_bytes()
+    try:
+        blob = weights_path.read_bytes()
+    except OSError as e:
+        raise CheckpointError(f"{weights_path}: cannot read the weights ({e.strerror or e})") from e
     expected = manifest.get("weights_sha256")
     if not isinstance(expected, str):
         raise CheckpointError(f'{manifest_path}: manifest has no "weights_sha256"; re-export it')
     if hashlib.sha256(blob).hexdigest() != expected:
         raise CheckpointError(
-            f"{weights_path.name}: file is damaged or truncated (sha256 mismatch with {manifest_path.name}); "
+            f"{weights_path}: file is damaged or truncated (sha256 mismatch with {manifest_path.name}); "
             "re-export or re-download it"
         )
     try:

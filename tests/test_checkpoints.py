@@ -94,7 +94,7 @@ def test_not_safetensors_and_bad_manifest(exported):
     with pytest.raises(CheckpointError, match="tracking.safetensors"):
         load_skill("tracking", root)
     (root / "tracking.json").write_text("{not json")
-    with pytest.raises(CheckpointError, match="tracking.json"):
+    with pytest.raises(CheckpointError, match=r"tracking\.json: manifest is damaged \(not valid JSON: "):
         load_skill("tracking", root)
 
 

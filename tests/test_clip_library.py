@@ -561,3 +561,17 @@ def test_library_missing_clip_file_raises_clip_error(tmp_path, lib_clips):
     (folder / "clips" / "yaw.npz").unlink()
     with pytest.raises(ClipError, match="yaw.npz"):
         MotionLibrary(folder)
+
+
+def test_unknown_clip_id_hints_the_most_similar_ids():
+    ids = ["bn1_bow_001", "bn1_dance_001", "bn1_kick_001", "bn1_punch_001", "bn1_run_001", "bn1_walk_normal_001",
+           "bn2_walk_normal_001", "cmu_walk_normal_002"]
+    m = Manifest(clips=[ClipEntry(id=i, file=f"clips/{i}.npz", source="s", dataset="d", duration=1.0, num_frames=31, fps=30.0)
+                        for i in ids])
+    with pytest.raises(KeyError) as exc:  # not the first ids sharing the prefix "bn1" (bow, dance, kick, ...)
+        m.entry("bn1_walk_normal_01")
+    assert exc.value.args[0] == ("unknown clip id 'bn1_walk_normal_01' (8 clips in the library; "
+                                 "similar ids: bn1_walk_normal_001, bn2_walk_normal_001, cmu_walk_normal_002)")
+    with pytest.raises(KeyError) as exc:
+        m.entry("jump")
+    assert exc.value.args[0] == "unknown clip id 'jump' (8 clips in the library)"

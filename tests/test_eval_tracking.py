@@ -175,4 +175,6 @@ def test_eval_cli_tracks_only_the_named_clips_of_any_split(library_folder, tmp_p
     unknown = CliRunner().invoke(app, [*args, "--clip", "jump"])
     assert unknown.exit_code == 2 and "unknown clip id 'jump' (2 clips in the library" in unknown.output
     record = CliRunner().invoke(app, ["eval", "tracking", "--clip", "stand", "--record"])
-    assert record.exit_code == 2 and "does not apply with --clip or --action-noise" in record.output
+    assert record.exit_code == 2 and "does not apply with --clip, --action-noise, --dataset or --exclude-content" in record.output
+    lafan = CliRunner().invoke(app, [*args, "--dataset", "lafan1"])
+    assert lafan.exit_code == 2 and "--dataset lafan1: not in the library; its datasets: " in lafan.output

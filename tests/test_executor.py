@@ -8,7 +8,6 @@ from hetskills_runtime.program.executor import ProgramExecutor
 from hetskills_runtime.program.loader import load_program
 from hetskills_runtime.record.mcap_recorder import McapRecorder
 from hetskills_runtime.record.replay import read_recording
-from skill_library.checkpoints import CheckpointError
 
 PROGRAM = """\
 name: two_clips
@@ -79,7 +78,7 @@ def test_compile_reports_missing_skills_and_clips(setup, tmp_path):
     (tmp_path / "q.yaml").write_text(PROGRAM.replace("condition: {clip: still, start: 0.2}", "condition: {clip: nope}"))
     program = load_program(tmp_path / "q.yaml")
     problems, _ = runnable_problems(program, skills_root=skills, library_dir=root / "lib")
-    assert problems == [f"units[1].condition.clip: 'nope' is not a clip of the library {root / 'lib'}"]
+    assert problems == [f"{tmp_path / 'q.yaml'}:11:23 units[1].condition.clip: 'nope' is not a clip of the library {root / 'lib'}"]
     with pytest.raises(CompileError, match="no checkpoint yet"):
         compile_program(program, skills_root=tmp_path / "empty", library_dir=root / "lib")
 
@@ -94,7 +93,7 @@ def test_compile_refuses_a_skill_trained_against_another_decoder(setup, tmp_path
     shutil.copytree(skills, mixed)
     for ext in (".json", ".safetensors"):  # the tracking skill of another stage-1 run
         shutil.copy(other / f"tracking{ext}", mixed / f"tracking{ext}")
-    with pytest.raises(CheckpointError, match="tracking"):
+    with pytest.raises(CompileError, match=r"different shared decoder .*: tracking \(decoder "):
         compile_program(load_program(root / "p.yaml"), skills_root=mixed, library_dir=root / "lib")
 
 

@@ -13,12 +13,12 @@ from pathlib import Path
 
 import pytest
 from llm_server import ScriptedServer, answer, drop, error, garbage, hang, reject_format
+from program_fixtures import export_untrained_tracking
 
 from hetskills_runtime.motion.library import ClipEntry, Manifest
 from hetskills_runtime.planner.llm import LLMConfig, LLMError, build_system_prompt, extract_json, plan_with_llm
 from hetskills_runtime.program.loader import load_program
 from hetskills_runtime.program.models import SKILLS
-from skill_library.tracking import TrackingEncoder
 
 ROOT = Path(__file__).resolve().parents[1]
 TWO_BOXES = load_program(ROOT / "programs" / "two_boxes.yaml")
@@ -42,13 +42,9 @@ def records(path: Path) -> list[dict]:
 
 @pytest.fixture(autouse=True)
 def runtime(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    """A skills folder with (fake) tracking and decoder checkpoints and a library with the demo clips,
-    so what is runnable does not depend on this checkout."""
-    skills = tmp_path / "skills"
-    skills.mkdir()
-    for name, manifest in (("shared_decoder", {"kind": "decoder"}), ("tracking", {"kind": "skill", "condition": TrackingEncoder.condition})):
-        (skills / f"{name}.json").write_text(json.dumps({"name": name, **manifest}))
-        (skills / f"{name}.safetensors").write_bytes(b"")
+    """A skills folder with (untrained) tracking and decoder checkpoints and a library with the demo
+    clips, so what is runnable does not depend on this checkout (the runnable checks load them)."""
+    skills = export_untrained_tracking(tmp_path / "skills")
     library = tmp_path / "library"
     library.mkdir()
     clips = [u.condition.clip for u in DEMO_TRACKING.units]

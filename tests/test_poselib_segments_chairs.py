@@ -135,13 +135,14 @@ def test_chair_is_fitted_under_the_seated_pelvis_facing_the_sitter(sitting_clip)
     assert len(runs) == 1 and (runs[0][1] - runs[0][0]) / sitting_clip.fps > 8.0  # sits about 13 s
     (fitted,) = fit_chairs(sitting_clip)
     chair = Chair.model_validate(fitted)
-    assert 0.3 < chair.seat_height < 0.5
+    assert 0.35 < chair.seat_height < 0.5
     a, b = runs[0]
     pelvis = sitting_clip.root_pos[a:b].mean(0)
     # The seated pelvis lies over the seat (in its rear half) and above its surface.
     local = np.array([[math.cos(chair.yaw), math.sin(chair.yaw)], [-math.sin(chair.yaw), math.cos(chair.yaw)]]) @ (pelvis[:2] - chair.position[:2])
     assert -chair.seat_size[0] / 2 < local[0] < 0.05 and abs(local[1]) < 0.1
-    assert pelvis[2] > chair.seat_height + 0.08
+    # Under the buttocks: the pelvis joint sits 0.1-0.18 m above the seat (its capsule reaches 0.13 m down).
+    assert 0.1 < pelvis[2] - chair.seat_height < 0.18
 
 
 def test_tracking_world_moves_each_envs_chairs_to_its_clip():

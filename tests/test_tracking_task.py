@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+from gymnasium.vector import AutoresetMode
 
 from hetskills_runtime.motion.clip import MotionClip
 from hetskills_runtime.motion.library import MotionLibrary
@@ -91,7 +92,7 @@ def test_failure_rate_sampler_prefers_failing_clips():
 
 
 def test_vector_env_conforms(library):
-    env = TrackingVectorEnv(library, TrackingConfig(num_envs=3))
+    env = TrackingVectorEnv(library, TrackingConfig(num_envs=3), autoreset_mode=AutoresetMode.SAME_STEP)
     obs, info = env.reset(seed=7)
     assert obs.dtype == np.float32 and env.observation_space.contains(obs)
     assert env.single_action_space.shape == (69,) and env.action_space.shape == (3, 69)
@@ -104,7 +105,7 @@ def test_vector_env_conforms(library):
             seen_final = True
             assert info["_final_obs"].dtype == bool and info["final_obs"].shape == obs.shape
     assert seen_final  # the gliding clip makes a standing humanoid fail, episodes end and restart
-    again = TrackingVectorEnv(library, TrackingConfig(num_envs=3))
+    again = TrackingVectorEnv(library, TrackingConfig(num_envs=3), autoreset_mode=AutoresetMode.SAME_STEP)
     obs2, _ = again.reset(seed=7)
     np.testing.assert_array_equal(env.reset(seed=7)[0], obs2)
     env.close()

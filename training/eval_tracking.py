@@ -10,9 +10,9 @@ Each clip also says where its error comes from: the root-relative MPJPE (the pos
 the roots put together), the root's horizontal drift and its signed height offset.
 
 Clips are batched over ``num_envs`` environments; an environment that finishes a clip
-starts the next pending one, so results do not depend on ``num_envs`` (up to float
-rounding in the batched networks). ``steps=1`` evaluates 1-step inference: the goal's
-first future frame is duplicated into every slot
+starts the next pending one, and the policy runs on chunks of ``POLICY_BATCH`` rows, so
+a clip's result does not depend on ``num_envs``, to the last bit. ``steps=1`` evaluates
+1-step inference: the goal's first future frame is duplicated into every slot
 (:func:`~skill_library.tracking.duplicate_first_frame`).
 
 ``action_noise`` > 0 adds zero-mean Gaussian noise of that standard deviation (radians, on
@@ -190,13 +190,22 @@ class TrackingEval:
 
 
 # -- acting ----------------------------------------------------------------------------
+# Rows per policy call. The BLAS picks its float32 matmul kernel by the batch's shape (on the
+# 2-core CPU machine 1-3 rows round differently from 4 or more, by ~5e-7), and closed-loop
+# tracking amplifies such a difference in one action until a clip's result changes (issue 31).
+# Calls of always this many rows (the last chunk padded) give each environment's row the same
+# arithmetic whatever the number of environments and wherever its row sits in the batch.
+POLICY_BATCH = 16
+
+
 def _act(policy: TrackingPolicy, obs: Tensor, steps: int) -> Tensor:
     if steps == 1:
         k = policy.encoder.config.future_frames
         proprio, goal, prev = policy.split(obs)
         obs = torch.cat([proprio, duplicate_first_frame(goal, k), prev], dim=-1)
-    action, _ = policy(obs)
-    return action
+    n = obs.shape[0]
+    padded = torch.cat([obs, obs.new_zeros(-n % POLICY_BATCH, obs.shape[1])])
+    return torch.cat([policy(chunk)[0] for chunk in padded.split(POLICY_BATCH)])[:n]
 
 
 def _check_steps(policy: TrackingPolicy, steps: int) -> None:

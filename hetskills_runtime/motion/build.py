@@ -137,11 +137,12 @@ def import_file(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) 
     clip.name, clip.source = sf.clip_id, str(sf.path)
     clip = clip.resample(fps)
     scene = []
+    tags = dict(sf.tags, source_sha1=file_digest(sf.path), importer_version=str(IMPORTER_VERSION))
     if sf.fit_chair:
-        from .scene_fit import fit_chairs
+        from .scene_fit import SCENE_FIT_VERSION, fit_chairs
 
         scene = fit_chairs(clip, name="chair")
-    tags = dict(sf.tags, source_sha1=file_digest(sf.path), importer_version=str(IMPORTER_VERSION))
+        tags["scene_fit_version"] = str(SCENE_FIT_VERSION)
     bounds = segment_bounds(clip.num_frames, clip.fps, sf.segment_seconds, sf.segment_overlap) if sf.segment_seconds else [(0, clip.num_frames)]
     entries = []
     for k, (start, end) in enumerate(bounds):
@@ -168,6 +169,11 @@ def _worker(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) -> t
 
 def _reusable(entries: list[ClipEntry], sf: SourceFile, library: Path, fps: float) -> bool:
     digest = file_digest(sf.path)
+    if sf.fit_chair:
+        from .scene_fit import SCENE_FIT_VERSION
+
+        if any(e.tags.get("scene_fit_version") != str(SCENE_FIT_VERSION) for e in entries):
+            return False
     return bool(entries) and all(
         entry.tags.get("importer_version") == str(IMPORTER_VERSION)
         and abs(entry.fps - fps) < 1e-6

@@ -12,6 +12,7 @@ for positions/velocities/hinges and slerp for rotations, clamping times to each 
 
 from __future__ import annotations
 
+import difflib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -80,11 +81,15 @@ class Manifest(BaseModel):
         tmp.write_text(json.dumps(self.model_dump(), indent=1))
         tmp.replace(path)
 
+    def similar_ids(self, clip_id: str, n: int = 5) -> list[str]:
+        """Up to ``n`` clip ids closest to ``clip_id`` (difflib's similarity ratio, best first), for hints."""
+        return difflib.get_close_matches(clip_id, [e.id for e in self.clips], n=n)
+
     def entry(self, clip_id: str) -> ClipEntry:
         for e in self.clips:
             if e.id == clip_id:
                 return e
-        close = [e.id for e in self.clips if clip_id.split("_")[0] in e.id][:5]
+        close = self.similar_ids(clip_id)
         hint = f"; similar ids: {', '.join(close)}" if close else ""
         raise KeyError(f"unknown clip id '{clip_id}' ({len(self.clips)} clips in the library{hint})")
 

@@ -5,8 +5,9 @@ The SAMP-derived sitting clips carry no chair. Where the character sits, the sea
 - **seated frames**: the pelvis within ``seated_margin`` of its lowest height in the clip and
   moving slower than ``seated_speed``; runs of them shorter than ``min_seated_seconds`` are
   dropped, and runs whose pelvis rests more than ``same_seat_distance`` apart are different seats;
-- **seat height**: the median, over a run, of the lowest point of the humanoid's pelvis and
-  thigh geoms (exact capsule geometry of the simulated humanoid), less ``seat_clearance``;
+- **seat height**: the median, over a run, of the lowest point of the humanoid's pelvis geom and
+  of the hip ends of its thigh capsules (exact geometry of the simulated humanoid; the knee ends
+  hang lower than the seat when the seat is below knee height), less ``seat_clearance``;
 - **yaw**: the pelvis heading while seated (the sitter faces the chair's ``forward``);
 - **position**: the backrest's inner face ``back_clearance`` behind the rearmost point of the
   pelvis and trunk geoms, so the seat lies under the thighs and a leaning sitter meets the back.
@@ -31,6 +32,9 @@ from ..character.mjcf import humanoid_mjcf
 from ..character.skeleton import BODY_NAMES
 from .clip import MotionClip
 
+# Bump when fitting changes what it returns: the build refits (re-imports) the sitting clips.
+SCENE_FIT_VERSION = 2
+
 # The fixed chair geometry the simulator uses for clip chairs (sim/scene.py Chair defaults).
 SEAT_DEPTH = 0.45
 BACK_THICKNESS = 0.05
@@ -48,11 +52,13 @@ class ChairFitConfig:
 
 
 @lru_cache(maxsize=1)
-def _model() -> tuple[mujoco.MjModel, np.ndarray, list[int], list[int]]:
+def _model() -> tuple[mujoco.MjModel, np.ndarray, list[tuple[int, bool]], list[int]]:
     m = mujoco.MjModel.from_xml_string(humanoid_mjcf())
     hinges = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{b}_{a}")] for b in BODY_NAMES[1:] for a in "xyz"])
     body = {name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name) for name in BODY_NAMES}
-    seat_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] in {body["Pelvis"], body["L_Hip"], body["R_Hip"]}]
+    # (geom, is a thigh): pelvis geoms count whole, thigh capsules only at their hip end (_seat_contact_height).
+    seat_geoms = [(g, m.geom_bodyid[g] != body["Pelvis"]) for g in range(m.ngeom)
+                  if m.geom_bodyid[g] in {body["Pelvis"], body["L_Hip"], body["R_Hip"]}]
     trunk_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] in {body[b] for b in ("Pelvis", "Torso", "Spine", "Chest")}]
     return m, hinges, seat_geoms, trunk_geoms
 
@@ -70,6 +76,17 @@ def _extent(d: mujoco.MjData, m: mujoco.MjModel, geom: int, direction: np.ndarra
     if kind == mujoco.mjtGeom.mjGEOM_BOX:
         return float(centre @ direction + np.abs(axes.T @ direction) @ size[:3])
     return float(centre @ direction)
+
+
+def _seat_contact_height(d: mujoco.MjData, m: mujoco.MjModel, geom: int, thigh: bool) -> float:
+    """Lowest point of a pelvis geom, or of the hip-end sphere of a thigh capsule."""
+    if not thigh or m.geom_type[geom] != mujoco.mjtGeom.mjGEOM_CAPSULE:
+        return -_extent(d, m, geom, np.array([0.0, 0.0, -1.0]))
+    axis = d.geom_xmat[geom].reshape(3, 3)[:, 2]
+    ends = [d.geom_xpos[geom] + sign * m.geom_size[geom][1] * axis for sign in (-1.0, 1.0)]
+    joint = d.xpos[m.geom_bodyid[geom]]
+    near = min(ends, key=lambda p: float(np.linalg.norm(p - joint)))
+    return float(near[2] - m.geom_size[geom][0])
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -135,7 +152,7 @@ def fit_chairs(clip: MotionClip, cfg: ChairFitConfig | None = None, name: str = 
             d.qpos[3:7] = clip.local_rot[f, 0]
             d.qpos[hinge_adr] = hinges[f]
             mujoco.mj_kinematics(m, d)
-            lowest.append(min(-_extent(d, m, g, np.array([0.0, 0.0, -1.0])) for g in seat_geoms))
+            lowest.append(min(_seat_contact_height(d, m, g, thigh) for g, thigh in seat_geoms))
             pelvis = clip.root_pos[f]
             rear.append(max(_extent(d, m, g, -forward) + pelvis @ forward for g in trunk_geoms))
         seat_height = float(np.median(lowest)) - cfg.seat_clearance

@@ -1,14 +1,16 @@
 """Compiling a program against the skill library and the motion library.
 
-For each unit: its skill must be registered, have a checkpoint whose condition type is the
-unit's, and every skill must share the decoder's fingerprint; tracking clips must exist in
-the motion library. The result is an :class:`ExecutionPlan`: the frozen shared decoder,
+For each unit: its skill must be registered, have a checkpoint that loads intact (weights
+matching the manifest's sha256 and fingerprint) whose condition type is the unit's, and every
+skill must share the decoder's fingerprint; tracking clips must exist in the motion library
+(a problem names the file:line of the field when the program was read from a file). The result is an :class:`ExecutionPlan`: the frozen shared decoder,
 one encoder per skill (loaded once, swapped in per unit) and the units in order.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 from torch import nn
@@ -36,69 +38,107 @@ class ExecutionPlan:
     clip_ids: list[str] = field(default_factory=list)  # clips the tracking units need
 
 
-def skill_status(program: Program, skills_root: Path | None = None) -> dict[str, str]:
-    """skill -> "ok" or why it cannot be loaded (no encoder registered, no checkpoint yet)."""
-    from skill_library.registry import SKILLS, available
-
-    present = available(skills_root)
-    status = {}
-    for skill in program.skills:
-        if skill not in SKILLS:
-            status[skill] = "no encoder is registered for this skill yet (it arrives with its training stage)"
-        elif skill not in present:
-            status[skill] = "no checkpoint yet (train and export it, or set HETSKILLS_SKILLS)"
-        elif present[skill].get("condition") != SKILLS[skill].condition:
-            status[skill] = f"checkpoint condition {present[skill].get('condition')!r} is not {SKILLS[skill].condition!r}"
-        else:
-            status[skill] = "ok"
-    if "shared_decoder" not in present:
-        status["shared_decoder"] = "no checkpoint yet (export stage 1)"
-    return status
+Checkpoints = dict[str, tuple[nn.Module, dict]]  # checkpoint name -> (module, manifest)
 
 
-def runnable_problems(program: Program, *, skills_root: Path | None = None, library_dir: Path | None = None) -> tuple[list[str], list[str]]:
-    """(problems, clip ids): why the program cannot run here (missing skills or clips), without loading weights."""
-    from ..motion.build import default_library_dir
+def load_checkpoints(program: Program, skills_root: Path | None = None) -> tuple[Checkpoints, list[str]]:
+    """Load the shared decoder and the program's skills as exec runs them: the weights' sha256
+    against the manifest, the architecture built from its config, the fingerprints, the condition
+    type, and one shared decoder for all. (What loaded, one problem line per what did not: no
+    encoder registered, no checkpoint yet, or a damaged or mismatched checkpoint, named by path.)"""
+    from skill_library.checkpoints import CheckpointError, MissingCheckpointError
+    from skill_library.registry import DECODER_NAME, SKILLS, check_compatible, load_decoder, load_skill
 
-    problems = [f"skill {name!r}: {why}" for name, why in skill_status(program, skills_root).items() if why != "ok"]
-    library_dir = Path(library_dir or default_library_dir())
-    clip_ids: list[str] = []
-    try:
-        known = {e.id for e in Manifest.read(library_dir).clips}
-    except (FileNotFoundError, ValueError) as exc:
-        known = None
-        if any(isinstance(u, TrackingUnit) and u.condition.clip for u in program.units):
+    loaded: Checkpoints = {}
+    problems: list[str] = []
+    for name in [*program.skills, DECODER_NAME]:
+        if name != DECODER_NAME and name not in SKILLS:
+            problems.append(f"skill {name!r}: no encoder is registered for this skill yet (it arrives with its training stage)")
+            continue
+        load = partial(load_decoder, skills_root) if name == DECODER_NAME else partial(load_skill, name, skills_root, frozen=True)
+        try:
+            loaded[name] = load()
+        except MissingCheckpointError:
+            todo = "export stage 1" if name == DECODER_NAME else "train and export it, or set HETSKILLS_SKILLS"
+            problems.append(f"skill {name!r}: no checkpoint yet ({todo})")
+        except CheckpointError as exc:
+            problems.append(f"skill {name!r}: {exc}")
+    if DECODER_NAME in loaded:
+        try:
+            check_compatible(loaded[DECODER_NAME][1], *(m for n, (_, m) in loaded.items() if n != DECODER_NAME))
+        except CheckpointError as exc:
             problems.append(str(exc))
+    return loaded, problems
+
+
+def _at(program: Program, path: tuple) -> str:
+    """``file:line:col units[1].condition.clip`` where the program text has the field, else the path alone."""
+    from .loader import format_path
+
+    where = program.location(path)
+    return f"{where} {format_path(path)}" if where else format_path(path)
+
+
+def _clip_refs(program: Program) -> list[tuple[tuple, str]]:
+    """(data path, clip id) of every library clip the units name."""
+    refs = []
     for i, unit in enumerate(program.units):
-        refs = []
-        if isinstance(unit, TrackingUnit):
-            if unit.condition.file is not None:
-                problems.append(f"units[{i}].condition.file: clip files are not supported by the executor yet; import the file into a library")
-            else:
-                refs.append(("condition.clip", unit.condition.clip))
+        if isinstance(unit, TrackingUnit) and unit.condition.file is None:
+            refs.append((("units", i, "condition", "clip"), unit.condition.clip))
         spawn = unit.initialization.spawn
         pose = getattr(spawn, "pose", None) if spawn is not None else None
         if pose is not None and not isinstance(pose, str) and pose.clip is not None:
-            refs.append(("initialization.spawn.pose.clip", pose.clip))
-        for where, clip in refs:
-            if known is not None and clip not in known:
-                problems.append(f"units[{i}].{where}: {clip!r} is not a clip of the library {library_dir}")
-            clip_ids.append(clip)
-    return problems, list(dict.fromkeys(clip_ids))
+            refs.append((("units", i, "initialization", "spawn", "pose", "clip"), pose.clip))
+    return refs
+
+
+def clip_problems(program: Program, library_dir: Path | None = None) -> tuple[list[str], list[str]]:
+    """(problems, clip ids): clip files the executor cannot read yet and clip ids the library lacks,
+    each located at the field that names it."""
+    from ..motion.build import default_library_dir
+
+    library_dir = Path(library_dir or default_library_dir())
+    files = [i for i, u in enumerate(program.units) if isinstance(u, TrackingUnit) and u.condition.file is not None]
+    problems = [f"{_at(program, ('units', i, 'condition', 'file'))}: clip files are not supported by the executor yet; "
+                "import the file into a library" for i in files]
+    refs = _clip_refs(program)
+    clip_ids = list(dict.fromkeys(c for _, c in refs))
+    try:
+        manifest = Manifest.read(library_dir)
+    except (FileNotFoundError, ValueError) as exc:
+        return problems + ([str(exc)] if refs else []), clip_ids
+    known = {e.id for e in manifest.clips}
+    for path, clip in refs:
+        if clip not in known:
+            close = manifest.similar_ids(clip)
+            hint = f" (similar ids: {', '.join(close)})" if close else ""
+            problems.append(f"{_at(program, path)}: {clip!r} is not a clip of the library {library_dir}{hint}")
+    return problems, clip_ids
+
+
+def _check(program: Program, skills_root: Path | None, library_dir: Path | None) -> tuple[list[str], list[str], Checkpoints]:
+    checkpoints, problems = load_checkpoints(program, skills_root)
+    more, clip_ids = clip_problems(program, library_dir)
+    return problems + more, clip_ids, checkpoints
+
+
+def runnable_problems(program: Program, *, skills_root: Path | None = None, library_dir: Path | None = None) -> tuple[list[str], list[str]]:
+    """(problems, clip ids): why the program cannot run here, with the checks exec makes (the
+    checkpoints loaded and verified, the clips looked up), one line per problem."""
+    problems, clip_ids, _ = _check(program, skills_root, library_dir)
+    return problems, clip_ids
 
 
 def compile_program(program: Program, *, skills_root: Path | None = None, library_dir: Path | None = None) -> ExecutionPlan:
-    from skill_library.registry import check_compatible, load_decoder, load_skill
+    """The :class:`ExecutionPlan`, or a :class:`CompileError` listing every problem :func:`runnable_problems` names."""
+    from skill_library.registry import DECODER_NAME
 
     from ..motion.build import default_library_dir
 
-    problems, clip_ids = runnable_problems(program, skills_root=skills_root, library_dir=library_dir)
+    problems, clip_ids, checkpoints = _check(program, skills_root, library_dir)
     if problems:
         raise CompileError(problems)
-    decoder, decoder_manifest = load_decoder(skills_root)
-    encoders, manifests = {}, {}
-    for skill in program.skills:
-        encoder, manifest = load_skill(skill, skills_root, frozen=True)
-        encoders[skill], manifests[skill] = encoder, manifest
-    check_compatible(decoder_manifest, *manifests.values())
+    decoder, decoder_manifest = checkpoints.pop(DECODER_NAME)
+    encoders = {name: module for name, (module, _) in checkpoints.items()}
+    manifests = {name: manifest for name, (_, manifest) in checkpoints.items()}
     return ExecutionPlan(program, decoder, decoder_manifest, encoders, manifests, Path(library_dir or default_library_dir()), clip_ids)

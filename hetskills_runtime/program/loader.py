@@ -519,6 +519,7 @@ def parse_program(text: str, filename: str = "<string>") -> Program:
         raise problems(items) from None
     except RecursionError:
         raise problems([((), False, "nested too deeply")]) from None
+    program._source_name, program._positions = filename, dict(doc.values)  # for located compile problems
     return program
 
 

@@ -284,6 +284,8 @@ class Program(_Model):
     units: list[AnyTaskUnit] = Field(min_length=1, description="The task units, run in order (the program's Seq).")
 
     _source_path: Optional[Path] = PrivateAttr(None)
+    _source_name: Optional[str] = PrivateAttr(None)  # the file name errors give (as the loader was given it)
+    _positions: dict[tuple, tuple[int, int]] = PrivateAttr(default_factory=dict)  # data path -> (line, column)
 
     @model_validator(mode="wrap")
     @classmethod
@@ -328,6 +330,12 @@ class Program(_Model):
     def source_path(self) -> Optional[Path]:
         """The file the program was loaded from (relative clip files resolve against its folder), if any."""
         return self._source_path
+
+    def location(self, path: tuple) -> Optional[str]:
+        """``file:line:col`` of the value at ``path`` (``("units", 1, "condition", "clip")``) in the
+        text the program was parsed from; None for a program built in code or a defaulted field."""
+        pos = self._positions.get(tuple(path))
+        return f"{self._source_name}:{pos[0]}:{pos[1]}" if pos is not None and self._source_name else None
 
     def held_object(self, index: int) -> Optional[str]:
         """The box a carry_to/put_down unit at ``index`` handles: its own ``object`` or the latest pick_up's."""

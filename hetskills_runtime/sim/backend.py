@@ -136,13 +136,23 @@ def object_states(model: SimModel, qpos: Tensor, qvel: Tensor) -> tuple[Tensor, 
     return torch.stack(pos, 1), torch.stack(rot, 1), torch.stack(vel, 1), torch.stack(ang, 1)
 
 
+BACKENDS = ("mujoco", "mujoco_warp")
+"""The names :func:`make_backend` knows."""
+
+
+def check_backend(name: str) -> str:
+    """``name`` when it is one of :data:`BACKENDS`, else a ValueError listing them (nothing is built)."""
+    if name not in BACKENDS:
+        raise ValueError(f"unknown backend {name!r} (known backends: {', '.join(BACKENDS)})")
+    return name
+
+
 def make_backend(name: str, model: SimModel, num_envs: int, seed: int = 0, **kwargs) -> SimBackend:
+    check_backend(name)
     if name == "mujoco":
         from .mujoco_backend import MujocoBackend
 
         return MujocoBackend(model, num_envs, seed, **kwargs)
-    if name == "mujoco_warp":
-        from .warp_backend import WarpBackend
+    from .warp_backend import WarpBackend
 
-        return WarpBackend(model, num_envs, seed, **kwargs)
-    raise ValueError(f"unknown backend '{name}' (expected mujoco or mujoco_warp)")
+    return WarpBackend(model, num_envs, seed, **kwargs)
