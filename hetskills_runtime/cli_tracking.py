@@ -10,6 +10,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from .cli_common import LibraryOption, console, fail, library_dir
+from .constants import FAILURE_DISTANCE
 from .motion.build import portable_path
 
 eval_app = typer.Typer(no_args_is_help=True, help="Evaluate trained skills.")
@@ -176,9 +177,9 @@ def track(
         model = SimModel(getattr(policy, "sim_config", None) or SimConfig(), Scene.model_validate({"objects": lib.entries[0].scene})).mj
     with ClipRenderer(options, model) as renderer:
         path = write_mp4((renderer.frame(s, ghost_qpos=r, dt=dt) for s, r in zip(sim_q, ref_q)), out, 1.0 / dt)
-    failed = err.max() > 0.5
+    failed = err.max() > FAILURE_DISTANCE
     console.print(
         f"wrote {path}: {len(err)} frames, MPJPE {err.mean() * 1000:.1f} mm (max mean body error {err.max():.3f} m"
-        + (", [red]failed[/]: above 0.5 m)" if failed else ")"),
+        + (f", [red]failed[/]: above {FAILURE_DISTANCE} m)" if failed else ")"),
         highlight=False,
     )

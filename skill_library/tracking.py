@@ -13,6 +13,7 @@ import torch
 from torch import Tensor, nn
 
 from hetskills_runtime.character.skeleton import NUM_DOFS, part_dof_indices
+from hetskills_runtime.constants import FUTURE_FRAMES
 from hetskills_runtime.decoder import mlp
 from hetskills_runtime.normalizer import RunningNorm
 from hetskills_runtime.sim.observations import GOAL_FRAME_DIM, PROPRIO_DIM
@@ -22,7 +23,7 @@ from hetskills_runtime.sim.observations import GOAL_FRAME_DIM, PROPRIO_DIM
 class TrackingEncoderConfig:
     num_parts: int = 2
     latent_dim: int = 64
-    future_frames: int = 2
+    future_frames: int = FUTURE_FRAMES
     hidden: list[int] = field(default_factory=lambda: [512, 256])
 
     @classmethod
@@ -52,7 +53,7 @@ class TrackingEncoder(nn.Module):
         return {p: enc(x) for p, enc in self.encoders.items()}
 
 
-def duplicate_first_frame(goal: Tensor, future_frames: int = 2) -> Tensor:
+def duplicate_first_frame(goal: Tensor, future_frames: int = FUTURE_FRAMES) -> Tensor:
     """(N, K*576) goal with every slot replaced by the first frame: 1-step inference."""
     first = goal[:, :GOAL_FRAME_DIM]
     return first.repeat(1, future_frames)

@@ -33,6 +33,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from hetskills_runtime.constants import FAILURE_DISTANCE
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.sim.model import SimConfig
 from hetskills_runtime.sim.tasks.tracking import TrackingConfig, TrackingTask
@@ -40,7 +41,6 @@ from skill_library.tracking import duplicate_first_frame
 
 from .tracking_stage import TrackingPolicy
 
-FAILURE_DISTANCE = 0.5  # m, mean body error (paper)
 SEATED_PELVIS_DISTANCE = 0.1  # m: the pelvis on the seat where the reference sits
 ERROR_PARTS = ("root_relative_mm", "root_drift_mm", "root_height_mm")
 
@@ -195,6 +195,9 @@ class TrackingEval:
 # tracking amplifies such a difference in one action until a clip's result changes (issue 31).
 # Calls of always this many rows (the last chunk padded) give each environment's row the same
 # arithmetic whatever the number of environments and wherever its row sits in the batch.
+# The rollouts run on one torch thread (as the trainer collects): with two, the padded calls
+# compete with the simulator's pool and evaluation ran several times slower on 2 cores
+# (the results are the same with either).
 POLICY_BATCH = 16
 
 
@@ -283,6 +286,8 @@ def evaluate_tracking(
         if progress is not None:
             progress(len(done_clips), n_clips)
 
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # see POLICY_BATCH
     try:
         obs = begin(list(range(n)))
         while any(c >= 0 for c in slot):
@@ -315,6 +320,7 @@ def evaluate_tracking(
     finally:
         task.close()
         policy.train(was_training)
+        torch.set_num_threads(threads)
     results = [done_clips[i] for i in range(n_clips)]
     split = split if split is not None else _library_split(library)
     extra = {"num_envs": n, "backend": backend}
@@ -380,6 +386,8 @@ def track_clip(
     duration = float(library.durations[index]) if seconds is None else min(seconds, float(library.durations[index]))
     count = max(1, math.ceil(duration / task.dt - 1e-6))
     sim_q, ref_q, err = [], [], []
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # see POLICY_BATCH
     try:
         obs = task.reset(torch.tensor([0]), torch.tensor([index]), torch.zeros(1)).flat()
         for _ in range(count):
@@ -399,6 +407,7 @@ def track_clip(
     finally:
         task.close()
         policy.train(was_training)
+        torch.set_num_threads(threads)
     return np.asarray(sim_q).reshape(-1, 76), np.asarray(ref_q).reshape(-1, 76), np.asarray(err)
 
 

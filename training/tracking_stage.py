@@ -32,6 +32,7 @@ from torch import Tensor, nn
 from torch.nn.parallel import DistributedDataParallel
 
 from hetskills_runtime.character.skeleton import NUM_DOFS
+from hetskills_runtime.constants import TERMINATION_DISTANCE
 from hetskills_runtime.decoder import DecoderConfig, SharedDecoder, mlp
 from hetskills_runtime.motion.build import portable_path
 from hetskills_runtime.motion.library import MotionLibrary
@@ -111,7 +112,7 @@ class TrackingTrainConfig:
     sim: SimConfig = field(default_factory=SimConfig)
     reward: TrackingRewardConfig = field(default_factory=TrackingRewardConfig)
     rsi_probability: float = 0.8
-    termination_distance: float = 0.5
+    termination_distance: float = TERMINATION_DISTANCE
     max_episode_seconds: float = 10.0
     # Warm start (before PPO, on a fresh run): regress the policy onto the kinematic
     # "expert" action = the next reference frame's hinge angles, on states visited by it.

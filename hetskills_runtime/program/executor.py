@@ -22,6 +22,7 @@ from torch import Tensor
 
 from ..character import rotations as R
 from ..character.skeleton import NUM_DOFS
+from ..constants import FAILURE_DISTANCE
 from ..motion.library import MotionLibrary, MotionState
 from ..sim.backend import HumanoidState, make_backend
 from ..sim.model import SimModel
@@ -31,7 +32,7 @@ from .models import Retry, TrackingUnit
 from .predicates import StepContext, TerminateEvaluator
 from .transition import Transition
 
-FALL_ERROR = 0.5  # m, mean body error against the reference
+FALL_ERROR = FAILURE_DISTANCE  # m, mean body error against the reference
 FALL_HEIGHT = 0.3  # m, pelvis height
 
 

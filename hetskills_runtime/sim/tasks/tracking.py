@@ -18,6 +18,7 @@ import torch
 from torch import Tensor
 
 from ...character.skeleton import NUM_DOFS, body_index
+from ...constants import FUTURE_FRAMES, TERMINATION_DISTANCE
 from ...motion.library import MotionLibrary, MotionState
 from ..backend import HumanoidState, SimReadout, make_backend
 from ..model import SimConfig, SimModel
@@ -34,9 +35,9 @@ _FEET = np.array([[body_index(f"{s}_Ankle"), body_index(f"{s}_Toe")] for s in ("
 class TrackingConfig:
     num_envs: int = 16
     backend: str = "mujoco"
-    future_frames: int = 2  # K reference frames in the goal, at 1..K control steps ahead
+    future_frames: int = FUTURE_FRAMES  # K reference frames in the goal, at 1..K control steps ahead
     rsi_probability: float = 0.8
-    termination_distance: float = 0.5  # m, any body
+    termination_distance: float = TERMINATION_DISTANCE  # m, any body
     max_episode_seconds: float = 10.0
     init_height_offset: float = 0.01  # m, lifts the reference start a little off the floor
     # Also put the root offset and root-relative error in ``step``'s info (evaluation; training does not read them).
