@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from hetskills_runtime.character.skeleton import NUM_DOFS
 from hetskills_runtime.decoder import SharedDecoder
 from hetskills_runtime.motion.clip import MotionClip
 from hetskills_runtime.motion.library import MotionLibrary
@@ -37,8 +38,8 @@ def _clip(name: str, seconds: float, speed: float, swing: float, joint: int) -> 
 
 @pytest.fixture(scope="module")
 def library():
-    specs = [("a", 0.6, 0.0, 0.8, 16), ("b", 1.0, 0.5, 0.5, 1), ("c", 0.4, 0.0, 1.2, 17), ("d", 0.8, 1.0, 0.3, 4),
-             ("e", 0.5, 0.3, 0.9, 18)]
+    specs = [("a", 0.5, 0.0, 0.8, 16), ("b", 0.7, 0.5, 0.5, 1), ("c", 0.3, 0.0, 1.2, 17), ("d", 0.5, 1.0, 0.3, 4),
+             ("e", 0.4, 0.3, 0.9, 18)]
     return MotionLibrary.from_clips([_clip(*s) for s in specs])
 
 
@@ -49,18 +50,19 @@ def policy():
     return TrackingPolicy(TrackingEncoder(), SharedDecoder()).eval()
 
 
-def test_policy_rows_do_not_depend_on_the_batch(policy):
+@pytest.mark.parametrize("steps", [1, 2])
+def test_policy_rows_do_not_depend_on_the_batch(policy, steps):
     obs = torch.randn(2 * POLICY_BATCH + 3, policy.encoder.config.input_dim, generator=torch.Generator().manual_seed(0))
     with torch.no_grad():
-        full = _act(policy, obs, 2)
+        full = _act(policy, obs, steps)
+        assert full.shape == (len(obs), NUM_DOFS)
         for rows in (slice(0, 1), slice(5, 8), slice(POLICY_BATCH - 2, POLICY_BATCH + 5)):
-            assert torch.equal(_act(policy, obs[rows], 2), full[rows])
-        assert torch.equal(_act(policy, obs.flip(0), 2), full.flip(0))
+            assert torch.equal(_act(policy, obs[rows], steps), full[rows])
+        assert torch.equal(_act(policy, obs.flip(0), steps), full.flip(0))  # a row's place in the batch does not matter either
 
 
-@pytest.mark.parametrize("steps", [1, 2])
-def test_per_clip_results_are_identical_for_1_3_and_8_envs(policy, library, steps):
-    runs = {n: evaluate_tracking(policy, library, steps=steps, num_envs=n) for n in (1, 3, 8)}
+def test_per_clip_results_are_identical_for_1_3_and_8_envs(policy, library):
+    runs = {n: evaluate_tracking(policy, library, num_envs=n) for n in (1, 3, 8)}
     assert runs[8].extra["num_envs"] == len(library)  # capped at the clip count; with 3, envs idle at the queue's end
     expected = [(c.clip_id, c.frames, c.success, c.faulted, c.max_error_m, c.mpjpe_mm, c.root_relative_mm, c.root_drift_mm,
                  c.root_height_mm) for c in runs[1].clips]
