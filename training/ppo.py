@@ -1,18 +1,22 @@
 """PPO: rollout storage, GAE, clipped surrogate, value loss, minibatch epochs.
 
 Exploration is a fixed diagonal Gaussian on the action (log std ``action_log_std``); the
-policy's latents stay deterministic. The policy loss adds the paper's latent regularizers:
-``L_mr = sum_p E||z_p||^2`` and ``L_ar = sum_p E||z_p^t - phi z_p^{t-1}||``.
+policy's latents stay deterministic. The policy loss adds regularisers on the latents
+(``training.regularisers``); by default stage 1's ``L_mr`` and ``L_ar``, weighted by the
+config's ``lambda_mr`` and ``lambda_ar``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
 import torch.distributed as dist
 from torch import Tensor, nn
+
+from .regularisers import LatentBatch, Regulariser, add_regularisers, latent_regularisers
 
 
 @dataclass
@@ -38,6 +42,17 @@ class PPOConfig:
 def gaussian_log_prob(actions: Tensor, mean: Tensor, log_std: float) -> Tensor:
     var = math.exp(2 * log_std)
     return (-((actions - mean) ** 2) / (2 * var) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+
+
+def clipped_surrogate_loss(log_prob: Tensor, old_log_prob: Tensor, advantages: Tensor, clip: float) -> tuple[Tensor, Tensor]:
+    """PPO's ``-E[min(r A, clip(r, 1-eps, 1+eps) A)]`` and the ratio ``r``."""
+    ratio = torch.exp(log_prob - old_log_prob)
+    surrogate = torch.min(ratio * advantages, ratio.clamp(1 - clip, 1 + clip) * advantages)
+    return -surrogate.mean(), ratio
+
+
+def value_loss(values: Tensor, returns: Tensor) -> Tensor:
+    return ((values - returns) ** 2).mean()
 
 
 class RolloutStorage:
@@ -90,24 +105,33 @@ class RolloutStorage:
             yield {name: value[idx] for name, value in flat.items()}
 
 
-def ppo_update(policy: nn.Module, critic: nn.Module, policy_opt, critic_opt, storage: RolloutStorage, cfg: PPOConfig, generator: torch.Generator) -> dict[str, float]:
-    """``policy(obs) -> (mean action, latents (N, parts*latent))``; ``critic(obs) -> (N,)``."""
+def ppo_update(
+    policy: nn.Module,
+    critic: nn.Module,
+    policy_opt,
+    critic_opt,
+    storage: RolloutStorage,
+    cfg: PPOConfig,
+    generator: torch.Generator,
+    regularisers: Sequence[Regulariser] | None = None,
+) -> dict[str, float]:
+    """``policy(obs) -> (mean action, latents (N, parts*latent))``; ``critic(obs) -> (N,)``.
+
+    ``regularisers`` (None: stage 1's ``L_mr``, ``L_ar`` from ``cfg``) are added to the policy loss
+    and logged by name.
+    """
+    if regularisers is None:
+        regularisers = latent_regularisers(cfg.lambda_mr, cfg.lambda_ar, cfg.ar_phi)
+    num_parts = getattr(policy, "num_parts", 1)
     sums: dict[str, float] = {}
     batches = 0
     for _ in range(cfg.epochs):
         for mb in storage.minibatches(cfg.minibatches, generator):
             mean, z = policy(mb["obs"])
             log_prob = gaussian_log_prob(mb["actions"], mean, cfg.action_log_std)
-            ratio = torch.exp(log_prob - mb["log_probs"])
-            surrogate = torch.min(ratio * mb["advantages"], ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * mb["advantages"])
-            policy_loss = -surrogate.mean()
-            num_parts = getattr(policy, "num_parts", 1)
-            zp = z.reshape(z.shape[0], num_parts, -1)
-            prev = mb["prev_latents"].reshape(zp.shape)
-            l_mr = (zp**2).sum(-1).sum(-1).mean()
-            ar = (zp - cfg.ar_phi * prev).norm(dim=-1).sum(-1)
-            l_ar = (ar * mb["has_prev"]).sum() / mb["has_prev"].sum().clamp_min(1.0)
-            loss = policy_loss + cfg.lambda_mr * l_mr + cfg.lambda_ar * l_ar
+            policy_loss, ratio = clipped_surrogate_loss(log_prob, mb["log_probs"], mb["advantages"], cfg.clip)
+            latents = LatentBatch.from_flat(z, mb["prev_latents"], mb["has_prev"], num_parts)
+            loss, terms = add_regularisers(policy_loss, regularisers, latents)
             with torch.no_grad():
                 kl = (mb["log_probs"] - log_prob).mean()
             if cfg.desired_kl is not None:
@@ -117,14 +141,15 @@ def ppo_update(policy: nn.Module, critic: nn.Module, policy_opt, critic_opt, sto
             nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
             policy_opt.step()
 
-            value_loss = ((critic(mb["obs"]) - mb["returns"]) ** 2).mean()
+            critic_loss = value_loss(critic(mb["obs"]), mb["returns"])
             critic_opt.zero_grad()
-            value_loss.backward()
+            critic_loss.backward()
             nn.utils.clip_grad_norm_(critic.parameters(), cfg.max_grad_norm)
             critic_opt.step()
             with torch.no_grad():
                 clipped = ((ratio - 1).abs() > cfg.clip).float().mean()
-            for name, value in (("policy_loss", policy_loss), ("value_loss", value_loss), ("latent_magnitude", l_mr), ("latent_ar", l_ar), ("clip_fraction", clipped), ("approx_kl", kl)):
+            logged = {"policy_loss": policy_loss, "value_loss": critic_loss, **terms, "clip_fraction": clipped, "approx_kl": kl}
+            for name, value in logged.items():
                 sums[name] = sums.get(name, 0.0) + float(value.detach())
             batches += 1
     out = {k: v / batches for k, v in sums.items()}

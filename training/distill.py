@@ -1,0 +1,174 @@
+"""Distill: DAgger from a frozen teacher, supervised in action space (stages 2 and 3).
+
+The student acts (its actions step the environment) and the frozen teacher labels every
+visited state with its own action. The loss is the paper's ``E[||a - a_hat||_2]`` (the L2
+norm per sample, not squared) between the student's and teacher's actions after the frozen
+decoder, plus latent regularisers (by default ``L_mr`` and ``L_ar``, as in stage 2).
+
+Nothing here knows a skill or a task: the student is ``obs -> (action, latents)``, the
+teacher ``teacher_obs -> action``; the caller owns the environment.
+
+    algo = Distill(student, teacher, DistillConfig(), num_envs, obs_dim, action_dim, latent_dim, num_parts=2)
+    for _ in range(cfg.steps_per_env):
+        action = algo.act(obs, teacher_obs)
+        obs, teacher_obs, done = env.step(action)
+        algo.process_env_step(done)
+    stats = algo.update()
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+from .regularisers import LatentBatch, Regulariser, add_regularisers, latent_regularisers
+
+
+@dataclass
+class DistillConfig:
+    steps_per_env: int = 32
+    epochs: int = 5
+    minibatches: int = 4
+    lr: float = 2e-5  # the paper's Adam rate for policy and prior networks
+    max_grad_norm: float | None = 1.0  # as PPO's; None: no clipping
+    lambda_mr: float = 1e-3
+    lambda_ar: float = 5e-3  # 0 for VR tracking (the paper omits L_ar there)
+    ar_phi: float = 0.99
+
+
+def action_loss(actions: Tensor, teacher_actions: Tensor) -> Tensor:
+    """``E||a - a_hat||_2``: the per-sample Euclidean distance, averaged."""
+    return (actions - teacher_actions).norm(dim=-1).mean()
+
+
+class DistillStorage:
+    """T steps of N environments: student inputs, teacher labels and the latents' previous step."""
+
+    def __init__(self, steps: int, num_envs: int, obs_dim: int, action_dim: int, latent_dim: int):
+        self.steps, self.num_envs = steps, num_envs
+        self.obs = torch.zeros(steps, num_envs, obs_dim)
+        self.teacher_actions = torch.zeros(steps, num_envs, action_dim)
+        self.prev_latents = torch.zeros(steps, num_envs, latent_dim)
+        self.has_prev = torch.zeros(steps, num_envs)
+        self.step = 0
+
+    @property
+    def full(self) -> bool:
+        return self.step == self.steps
+
+    def add(self, obs: Tensor, teacher_actions: Tensor, prev_latents: Tensor, has_prev: Tensor) -> None:
+        if self.full:
+            raise RuntimeError("DistillStorage is full: call update() first")
+        t = self.step
+        self.obs[t], self.teacher_actions[t], self.prev_latents[t], self.has_prev[t] = obs, teacher_actions, prev_latents, has_prev
+        self.step += 1
+
+    def minibatches(self, count: int, generator: torch.Generator) -> Iterator[dict[str, Tensor]]:
+        total = self.step * self.num_envs
+        order = torch.randperm(total, generator=generator)
+        flat = {
+            "obs": self.obs[: self.step].flatten(0, 1), "teacher_actions": self.teacher_actions[: self.step].flatten(0, 1),
+            "prev_latents": self.prev_latents[: self.step].flatten(0, 1), "has_prev": self.has_prev[: self.step].flatten(),
+        }
+        size = total // count
+        for k in range(count):
+            idx = order[k * size : (k + 1) * size]
+            yield {name: value[idx] for name, value in flat.items()}
+
+
+def freeze(module: nn.Module) -> nn.Module:
+    """No gradients and eval mode (dropout off)."""
+    module.requires_grad_(False)
+    return module.eval()
+
+
+class Distill:
+    """DAgger with a frozen teacher.
+
+    ``frozen`` names the student's modules that must not learn (the tracker's shared decoder):
+    they are frozen here, and the optimiser holds only the student's parameters that still
+    require a gradient. A teacher that is an ``nn.Module`` is frozen too; it may share those
+    modules with the student.
+    """
+
+    def __init__(
+        self,
+        student: nn.Module,
+        teacher: Callable[[Tensor], Tensor | tuple[Tensor, Tensor]],
+        cfg: DistillConfig,
+        num_envs: int,
+        obs_dim: int,
+        action_dim: int,
+        latent_dim: int,
+        num_parts: int = 1,
+        frozen: Sequence[nn.Module] = (),
+        regularisers: Sequence[Regulariser] | None = None,
+        generator: torch.Generator | None = None,
+    ):
+        self.student, self.teacher, self.cfg, self.num_parts = student, teacher, cfg, num_parts
+        for module in frozen:
+            freeze(module)
+        if isinstance(teacher, nn.Module):
+            freeze(teacher)
+        params = [p for p in student.parameters() if p.requires_grad]
+        if not params:
+            raise ValueError("the student has no trainable parameters")
+        self.params = params
+        self.optimizer = torch.optim.Adam(params, lr=cfg.lr)
+        self.regularisers = list(regularisers) if regularisers is not None else latent_regularisers(cfg.lambda_mr, cfg.lambda_ar, cfg.ar_phi)
+        self.generator = generator if generator is not None else torch.Generator().manual_seed(0)
+        self.storage = DistillStorage(cfg.steps_per_env, num_envs, obs_dim, action_dim, latent_dim)
+        self.prev_z = torch.zeros(num_envs, latent_dim)
+        self.has_prev = torch.zeros(num_envs)
+        self._z: Tensor | None = None
+
+    @torch.no_grad()
+    def act(self, obs: Tensor, teacher_obs: Tensor | None = None) -> Tensor:
+        """The student's action for the environment; the teacher's label (on ``teacher_obs``, default
+        ``obs``: the teacher may see privileged inputs such as the reference future) is stored."""
+        action, z = self.student(obs)
+        label = self.teacher(obs if teacher_obs is None else teacher_obs)
+        if isinstance(label, tuple):  # a policy's (action, latents), e.g. the stage-1 tracker's
+            label = label[0]
+        prev_z = torch.where(self.has_prev[:, None] > 0, self.prev_z, z)
+        self.storage.add(obs, label, prev_z, self.has_prev)
+        self._z = z
+        return action
+
+    def process_env_step(self, dones: Tensor) -> None:
+        """After the environment stepped with ``act``'s action: a done episode has no previous latent."""
+        if self._z is None:
+            raise RuntimeError("process_env_step() before act()")
+        self.prev_z, self._z = self._z, None
+        self.has_prev = (~dones.bool()).float()
+
+    def update(self) -> dict[str, float]:
+        """``epochs`` passes of ``minibatches`` Adam steps over the stored rollout, which is then cleared."""
+        if self.storage.step == 0:
+            raise RuntimeError("update() with an empty rollout")
+        sums: dict[str, float] = {}
+        batches = 0
+        for _ in range(self.cfg.epochs):
+            for mb in self.storage.minibatches(self.cfg.minibatches, self.generator):
+                logged = self.loss(mb)
+                self.optimizer.zero_grad()
+                logged["loss"].backward()
+                if self.cfg.max_grad_norm is not None:
+                    nn.utils.clip_grad_norm_(self.params, self.cfg.max_grad_norm)
+                self.optimizer.step()
+                for name, value in logged.items():
+                    sums[name] = sums.get(name, 0.0) + float(value.detach())
+                batches += 1
+        self.storage.step = 0
+        return {k: v / batches for k, v in sums.items()}
+
+    def loss(self, mb: dict[str, Tensor]) -> dict[str, Tensor]:
+        """``loss`` (the total, with gradient), ``action_loss`` and each regulariser's unweighted term."""
+        action, z = self.student(mb["obs"])
+        a_loss = action_loss(action, mb["teacher_actions"])
+        latents = LatentBatch.from_flat(z, mb["prev_latents"], mb["has_prev"], self.num_parts)
+        total, terms = add_regularisers(a_loss, self.regularisers, latents)
+        return {"loss": total, "action_loss": a_loss, **terms}
