@@ -42,7 +42,8 @@ def data_build(
     amass: Optional[Path] = typer.Option(None, "--amass", help="AMASS folder (npz files) to import, or the root --humanml3d refers to"),
     samp: Optional[Path] = typer.Option(None, "--samp", help="SAMP folder (pkl files) to import"),
     humanml3d: Optional[Path] = typer.Option(None, "--humanml3d", help="HumanML3D folder (index.csv, texts/): import its captioned cuts of --amass"),
-    joint_map: Optional[Path] = typer.Option(None, "--joint-map", help="YAML {SMPL body: source joint} for BVH files no preset matches"),
+    joint_map: Optional[Path] = typer.Option(None, "--joint-map", help="YAML {SMPL body: source joint} (optionally 'up: z') for BVH files no preset matches"),
+    up: Optional[str] = typer.Option(None, "--up", help="up axis of BVH files outside the known datasets: y (default) or z"),
 ) -> None:
     """Import and retarget every source file into the library (reuses what is built)."""
     from .motion.build import BuildConfig, build_library
@@ -51,6 +52,9 @@ def data_build(
     lib = library_dir(library)
     user = amass is not None or samp is not None or humanml3d is not None
     src = source if (source is not None or user) else _source_dir(None)
+    if src is not None and not src.is_dir():
+        fail(f"{src}: source data folder not found (--source)")
+    up = _check_up_axis(up, joint_map)
     try:
         extra = user_sources(amass, samp, humanml3d)
     except (ValueError, FileNotFoundError) as exc:
@@ -64,12 +68,30 @@ def data_build(
             bar.update(task, completed=done, total=total, description=f"importing {clip_id[:28]:<28}")
 
         try:
-            summary = build_library(BuildConfig(src, lib, workers=workers, only=only, extra=extra, joint_map=joint_map), on_progress)
+            summary = build_library(BuildConfig(src, lib, workers=workers, only=only, extra=extra, joint_map=joint_map, up=up), on_progress)
         except FileNotFoundError as exc:
             fail(str(exc))
     _print_build_summary(summary)
     if summary.skipped and not keep_going:
         raise typer.Exit(1)
+
+
+def _check_up_axis(up: Optional[str], joint_map: Optional[Path]) -> Optional[str]:
+    """``--up`` in lower case; fails on another value, on a --joint-map that cannot be read, or on one whose ``up:`` differs."""
+    from .motion.presets import UP_AXES, load_joint_map
+    from .motion.retarget import JointMapError
+
+    if up is not None and up.lower() not in UP_AXES:
+        fail(f"--up {up}: the up axis must be 'y' or 'z'")
+    if joint_map is None:
+        return up and up.lower()
+    try:
+        mapped = load_joint_map(joint_map).up
+    except JointMapError as exc:
+        fail(str(exc))
+    if up is not None and mapped is not None and mapped != up.lower():
+        fail(f"--up {up} contradicts 'up: {mapped}' in {joint_map}: give one of them")
+    return up and up.lower()
 
 
 def _print_build_summary(summary) -> None:
@@ -104,33 +126,21 @@ def _print_build_summary(summary) -> None:
 
 @data_app.command("check")
 def data_check(library: Optional[Path] = LibraryOption) -> None:
-    """Retargeting quality per dataset: joint error, foot sliding, penetration, floating, heel lift."""
-    import numpy as np
-
+    """Retargeting quality per dataset: joint error, foot sliding, penetration, floating, heel lift; clips lying down."""
     from .motion.library import Manifest
-    from .motion.quality import RECORD_DIR, TARGET_MEAN_ERROR_CM, TARGET_PENETRATION_CM, summarize
+    from .motion.quality import LYING_FLAG_FRACTION, LYING_TILT_DEG, TARGET_MEAN_ERROR_CM, TARGET_PENETRATION_CM, summarize
 
     lib = library_dir(library)
     try:
         manifest = Manifest.read(lib)
     except (FileNotFoundError, ValueError) as exc:
         fail(str(exc))
-    groups: dict[str, list] = {}
-    seen: set[str] = set()
-    for e in manifest.clips:
-        source_id = e.take or e.id  # the segments of a take share its record
-        if source_id in seen:
-            continue
-        seen.add(source_id)
-        path = lib / RECORD_DIR / f"{source_id}.npz"
-        if path.is_file():
-            with np.load(path) as rec:
-                groups.setdefault(e.dataset, []).append({k: rec[k] for k in rec.files})
+    groups, lying = _read_records(lib, manifest)
     if not groups:
         fail(f"{lib}: no retargeting records (only BVH and DeepMimic imports are retargeted)")
     table = Table(title="retargeting quality (cm)")
     for col in ("dataset", "clips", "joint err mean", "p95", "target", "uniform-scale mean", "slide cm/frame", "penetration mean", "max", "floating mean",
-                "heel lift mean"):
+                "heel lift mean", "lying"):
         table.add_column(col, justify="right" if col != "dataset" else "left")
     ok = True
     for dataset, records in sorted(groups.items()):
@@ -142,23 +152,80 @@ def data_check(library: Optional[Path] = LibraryOption) -> None:
         table.add_row(
             dataset, str(q.clips), f"{q.mean_error_cm:.2f}", f"{q.p95_error_cm:.2f}", mark, f"{q.mean_error_uniform_cm:.2f}",
             f"{q.slide_cm_per_frame:.2f}", f"{q.penetration_mean_cm:.2f}", f"{q.penetration_max_cm:.2f}", f"{q.floating_mean_cm:.2f}",
-            f"{q.heel_lift_mean_cm:.2f}",
+            f"{q.heel_lift_mean_cm:.2f}", str(len(lying.get(dataset, []))),
         )
     console.print(table)
     console.print(
         "joint err: against the source re-proportioned to SMPL bone lengths; uniform-scale: against the source scaled by one factor. "
-        f"Targets: mean joint error as listed, mean penetration <= {TARGET_PENETRATION_CM:g} cm.",
+        f"Targets: mean joint error as listed, mean penetration <= {TARGET_PENETRATION_CM:g} cm. "
+        f"lying: clips whose body lies along the floor (trunk and thighs within {LYING_TILT_DEG:g} deg of horizontal) "
+        f"in over {LYING_FLAG_FRACTION:.0%} of their frames.",
         highlight=False,
     )
+    _warn_lying(lying)
     if not ok:
         raise typer.Exit(1)
 
 
-@data_app.command("list")
-def data_list(library: Optional[Path] = LibraryOption, split: Optional[str] = typer.Option(None, "--split")) -> None:
-    """Clips of the library: id, split, duration, first caption."""
-    from .motion.library import Manifest
+def _warn_lying(lying: dict[str, list[tuple[str, float]]]) -> None:
+    from .motion.quality import LYING_FLAG_FRACTION
 
+    for dataset, flagged in sorted(lying.items()):
+        for source_id, share in flagged:
+            err_console.print(
+                f"[yellow]warning:[/] {source_id} ({dataset}): the body lies along the floor in {share:.0%} of its frames "
+                f"(flagged over {LYING_FLAG_FRACTION:.0%}); if the source is upright, its up axis is wrong: "
+                "rebuild with --up z (or y), or 'up:' in its --joint-map",
+                highlight=False, soft_wrap=True,
+            )
+
+
+def _read_records(lib: Path, manifest) -> tuple[dict[str, list[dict]], dict[str, list[tuple[str, float]]]]:
+    """Per dataset: the retargeting records of its takes (the segments of a take share one), and the
+    (take id, share of frames lying) of its takes that lie along the floor in over LYING_FLAG_FRACTION of their frames."""
+    import numpy as np
+
+    from .motion.quality import LYING_FLAG_FRACTION, RECORD_DIR
+
+    takes: dict[str, list] = {}
+    for e in manifest.clips:
+        takes.setdefault(e.take or e.id, []).append(e)
+    groups: dict[str, list[dict]] = {}
+    lying: dict[str, list[tuple[str, float]]] = {}
+    for source_id, entries in takes.items():
+        path = lib / RECORD_DIR / f"{source_id}.npz"
+        if not path.is_file():
+            continue
+        with np.load(path) as rec:
+            record = {k: rec[k] for k in rec.files}
+        groups.setdefault(entries[0].dataset, []).append(record)
+        share = _lying_share(lib, record, entries)
+        if share > LYING_FLAG_FRACTION:
+            lying.setdefault(entries[0].dataset, []).append((source_id, share))
+    return groups, lying
+
+
+def _lying_share(lib: Path, record: dict, entries: list) -> float:
+    """The take's share of frames lying along the floor: from its record, else from its clip files (0 if unreadable)."""
+    from .motion.clip import ClipError
+    from .motion.quality import clips_lying_fraction
+
+    if "lying_fraction" in record:
+        return float(record["lying_fraction"])
+    try:
+        return clips_lying_fraction([lib / e.file for e in entries])
+    except ClipError as exc:
+        err_console.print(f"[yellow]warning:[/] {exc}", highlight=False, soft_wrap=True)
+        return 0.0
+
+
+@data_app.command("list")
+def data_list(library: Optional[Path] = LibraryOption, split: Optional[str] = typer.Option(None, "--split", help="only this split: train or test")) -> None:
+    """Clips of the library: id, split, duration, first caption."""
+    from .motion.library import SPLITS, Manifest
+
+    if split is not None and split not in SPLITS:
+        fail(f"--split {split}: unknown split; the splits are {', '.join(SPLITS)}")
     try:
         manifest = Manifest.read(library_dir(library))
     except (FileNotFoundError, ValueError) as exc:
@@ -222,7 +289,7 @@ def demo(
     beside its source, and run programs/demo_tracking.yaml with the shipped skills (MCAP + MP4)."""
     from skill_library.registry import available
 
-    data_build(source=None, library=library, workers=workers, only=None, keep_going=True, amass=None, samp=None, humanml3d=None, joint_map=None)
+    data_build(source=None, library=library, workers=workers, only=None, keep_going=True, amass=None, samp=None, humanml3d=None, joint_map=None, up=None)
     out.mkdir(parents=True, exist_ok=True)
     data_render(clip_id=clip_id, out=out / "retargeted.mp4", compare=True, library=library, width=640, height=480)
     program = Path(__file__).resolve().parents[1] / "programs" / "demo_tracking.yaml"

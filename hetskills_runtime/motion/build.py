@@ -7,7 +7,9 @@ overlapping segments ``<id>_s<k>`` that name the take; a sitting clip gets the c
 from its motion (:mod:`.scene_fit`) in its manifest entry. Files run in worker processes, one torch thread each. The
 manifest is rewritten after every finished clip, so an interrupted build keeps its work;
 a second build reuses every clip whose source digest and importer version are unchanged.
-A file that cannot be imported is skipped with a one-line reason.
+A file that cannot be imported is skipped with a one-line reason, whatever the error, even
+a worker process that dies on it; every other file is still built. Nothing is created
+before the source is found.
 """
 
 from __future__ import annotations
@@ -15,10 +17,12 @@ from __future__ import annotations
 import os
 import time
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import closing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 from .clip import ClipError
 from .library import ClipEntry, Manifest, SkippedFile
@@ -41,6 +45,7 @@ class BuildConfig:
     only: list[str] | None = None  # clip ids (or id prefixes) to build, default all
     extra: list[SourceFile] = field(default_factory=list)  # user sources (AMASS, SAMP, HumanML3D)
     joint_map: Path | None = None  # YAML joint map for BVH files that match no preset
+    up: str | None = None  # up axis ("y" or "z") of BVH files that use no preset; None: the joint map's, else Y
 
 
 @dataclass
@@ -60,7 +65,9 @@ class BuildSummary:
         return Counter(e.tags.get("content", "?") for e in self.entries)
 
 
-IMPORT_ERRORS = (ClipError, JointMapError, ValueError, KeyError, OSError)
+IMPORT_ERRORS = (ClipError, JointMapError, ValueError, KeyError, OSError)  # bad input; any other error is reported with its type
+Outcome = tuple[list[ClipEntry] | None, str | None]  # (entries, None) or (None, why the file was skipped)
+WORKER_DIED = "the import process died on this file (out of memory, or a crash in native code)"
 
 
 def load_source(sf: SourceFile):
@@ -69,7 +76,7 @@ def load_source(sf: SourceFile):
     from .importers.deepmimic import deepmimic_source
 
     if sf.kind == "bvh":
-        return bvh_source(parse_bvh(sf.path), unit_scale=sf.unit_scale, name=sf.clip_id, meta=dict(sf.tags))
+        return bvh_source(parse_bvh(sf.path), unit_scale=sf.unit_scale, up=_up_axis(sf), name=sf.clip_id, meta=dict(sf.tags))
     if sf.kind == "deepmimic":
         return deepmimic_source(sf.path, sf.character, meta=dict(sf.tags))
     if sf.kind == "poselib":
@@ -96,6 +103,17 @@ def load_source(sf: SourceFile):
         sf.caption_spans = [[c.start, c.end] for c in item.captions]
         return item.clip
     raise ValueError(f"{sf.path}: unknown source kind '{sf.kind}'")
+
+
+def _up_axis(sf: SourceFile) -> str:
+    """A BVH's up axis: the one given for it, else its YAML joint map's ``up:``, else Y."""
+    if sf.up is not None:
+        return sf.up
+    if sf.joint_map is not None and sf.preset is None:
+        from .presets import load_joint_map
+
+        return load_joint_map(sf.joint_map).up or "y"
+    return "y"
 
 
 def _joint_map(sf: SourceFile, joint_names: list[str]):
@@ -138,6 +156,8 @@ def import_file(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) 
     clip = clip.resample(fps)
     scene = []
     tags = dict(sf.tags, source_sha1=file_digest(sf.path), importer_version=str(IMPORTER_VERSION))
+    if sf.kind == "bvh" and _up_axis(sf) != "y":
+        tags["up"] = _up_axis(sf)  # a rebuild with another up axis re-imports the file
     if sf.fit_chair:
         from .scene_fit import SCENE_FIT_VERSION, fit_chairs
 
@@ -160,15 +180,61 @@ def import_file(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) 
     return entries
 
 
-def _worker(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) -> tuple[list[ClipEntry] | None, str | None]:
+def _reason(exc: BaseException) -> str:
+    """One line saying why a file was skipped; errors outside IMPORT_ERRORS also name their type."""
+    lines = str(exc).strip().splitlines()
+    text = lines[0] if lines else ""
+    if isinstance(exc, IMPORT_ERRORS) and text:
+        return text
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _worker(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) -> Outcome:
     try:
         return import_file(sf, library, fps, cfg), None
-    except IMPORT_ERRORS as exc:
-        return None, str(exc).splitlines()[0]
+    except Exception as exc:  # any failure on one file skips that file, never the build
+        return None, _reason(exc)
+
+
+def _in_processes(todo: list[SourceFile], workers: int, library: Path, fps: float, cfg: RetargetConfig) -> Iterator[tuple[SourceFile, Outcome]]:
+    """``_worker`` on every file, in ``workers`` one-process pools given one file at a time, so that a
+    process that dies is pinned on its file (which is skipped) and only its pool is replaced."""
+    queue = list(reversed(todo))
+    pools = [ProcessPoolExecutor(1) for _ in range(workers)]
+    running: dict[Future, tuple[SourceFile, int]] = {}
+
+    def submit(slot: int) -> None:
+        if queue:
+            sf = queue.pop()
+            running[pools[slot].submit(_worker, sf, library, fps, cfg)] = (sf, slot)
+
+    try:
+        for slot in range(workers):
+            submit(slot)
+        while running:
+            for future in wait(running, return_when=FIRST_COMPLETED).done:
+                sf, slot = running.pop(future)
+                try:
+                    outcome = future.result()
+                except BrokenProcessPool:
+                    pools[slot].shutdown(wait=False)
+                    pools[slot] = ProcessPoolExecutor(1)
+                    outcome = None, WORKER_DIED
+                except Exception as exc:  # e.g. a result that could not be sent back
+                    outcome = None, _reason(exc)
+                submit(slot)
+                yield sf, outcome
+    finally:
+        for pool in pools:
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _reusable(entries: list[ClipEntry], sf: SourceFile, library: Path, fps: float) -> bool:
-    digest = file_digest(sf.path)
+    try:
+        digest = file_digest(sf.path)
+        up = _up_axis(sf) if sf.kind == "bvh" else "y"
+    except (OSError, JointMapError):
+        return False  # unreadable now: importing it says why
     if sf.fit_chair:
         from .scene_fit import SCENE_FIT_VERSION
 
@@ -179,6 +245,7 @@ def _reusable(entries: list[ClipEntry], sf: SourceFile, library: Path, fps: floa
         and abs(entry.fps - fps) < 1e-6
         and (library / entry.file).is_file()
         and entry.tags.get("source_sha1") == digest
+        and entry.tags.get("up", "y") == up
         for entry in entries
     )
 
@@ -186,17 +253,17 @@ def _reusable(entries: list[ClipEntry], sf: SourceFile, library: Path, fps: floa
 def build_library(cfg: BuildConfig, progress: Callable[[str, int, int], None] | None = None) -> BuildSummary:
     start = time.time()
     library = Path(cfg.library)
-    (library / CLIP_DIR).mkdir(parents=True, exist_ok=True)
-    (library / RECORD_DIR).mkdir(parents=True, exist_ok=True)
     files = (discover(cfg.source) if cfg.source is not None else []) + list(cfg.extra)
-    if cfg.joint_map is not None:
-        for f in files:
-            if f.kind == "bvh" and f.preset is None:
-                f.joint_map = cfg.joint_map
+    for f in files:
+        if f.kind == "bvh" and f.preset is None:
+            f.joint_map = cfg.joint_map or f.joint_map
+            f.up = cfg.up or f.up
     if cfg.only:
         files = [f for f in files if any(f.clip_id == o or f.clip_id.startswith(o) for o in cfg.only)]
     if not files:
         raise FileNotFoundError(f"{cfg.source}: no importable motion files found")
+    (library / CLIP_DIR).mkdir(parents=True, exist_ok=True)
+    (library / RECORD_DIR).mkdir(parents=True, exist_ok=True)
     old: dict[str, list[ClipEntry]] = {}  # source clip id (the take of a segment) -> its entries
     try:
         for e in Manifest.read(library).clips:
@@ -233,9 +300,7 @@ def build_library(cfg: BuildConfig, progress: Callable[[str, int, int], None] | 
         results = ((sf, _worker(sf, library, cfg.fps, cfg.retarget)) for sf in todo)
         _collect(results, entries, built, skipped, write_manifest, progress, done, len(files))
     elif todo:
-        with ProcessPoolExecutor(workers) as pool:
-            futures = {pool.submit(_worker, sf, library, cfg.fps, cfg.retarget): sf for sf in todo}
-            results = ((futures[f], f.result()) for f in as_completed(futures))
+        with closing(_in_processes(todo, workers, library, cfg.fps, cfg.retarget)) as results:
             _collect(results, entries, built, skipped, write_manifest, progress, done, len(files))
     write_manifest()
     ordered = sorted(entries.values(), key=rank)

@@ -16,7 +16,7 @@ import difflib
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 import torch
@@ -27,6 +27,8 @@ from ..character.kinematics import local_rot_to_hinges
 from .clip import MotionClip, derive
 
 MANIFEST_NAME = "manifest.json"
+Split = Literal["train", "test"]
+SPLITS: tuple[str, ...] = get_args(Split)
 LIBRARY_FORMAT_VERSION = 1
 
 
@@ -40,7 +42,7 @@ class ClipEntry(BaseModel):
     captions: list[str] = Field(default_factory=list)
     caption_spans: list[list[float]] = Field(default_factory=list, description="[start, end] seconds per caption, when known")
     tags: dict[str, str] = Field(default_factory=dict)
-    split: Literal["train", "test"] = "train"
+    split: Split = "train"
     duration: float
     num_frames: int
     fps: float

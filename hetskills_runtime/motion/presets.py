@@ -90,13 +90,21 @@ def detect_preset(joint_names: list[str]) -> JointMap | None:
     return fits[0] if len(fits) == 1 else None
 
 
+UP_AXES = ("y", "z")
+
+
 def load_joint_map(path: str | Path) -> JointMap:
-    """A YAML mapping ``{SMPL body: source joint}``."""
+    """A YAML mapping ``{SMPL body: source joint}``, plus an optional ``up: y`` or ``up: z``: the
+    up axis of the BVH files it maps (default Y)."""
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as exc:
         raise JointMapError(f"{path}: cannot read joint map ({exc})") from exc
     if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):
-        raise JointMapError(f"{path}: a joint map is a YAML mapping of SMPL body names to source joint names")
-    return JointMap(path.stem, dict(data))
+        raise JointMapError(f"{path}: a joint map is a YAML mapping of SMPL body names to source joint names (and an optional 'up: y' or 'up: z')")
+    pairs = dict(data)
+    up = pairs.pop("up", None)
+    if up is not None and up.lower() not in UP_AXES:
+        raise JointMapError(f"{path}: 'up: {up}' must be 'y' or 'z' (the source's up axis)")
+    return JointMap(path.stem, pairs, up=None if up is None else up.lower())

@@ -11,6 +11,12 @@ Definitions (what ``hetskills data check`` prints):
 - floating: height of a planted foot's lowest sole point above the floor (mean).
 - heel lift: height of the heel box's lowest point above the toe box's, on frames where the
   whole source foot (ankle and toe joints) is planted (mean; 0 is a flat foot).
+- lying: the share of a take's frames in which the body lies along the floor: pelvis -> head
+  and pelvis -> mid-knees both within ``LYING_TILT_DEG`` of horizontal (a crawl's thighs
+  point down; a bow lifts the trunk part of the time). A take is flagged above
+  ``LYING_FLAG_FRACTION``: an upright source imported with the wrong up axis lies for all of
+  it, while the built library's floor work (LAFAN1 ground, falls, SAMP lie-down, DeepMimic
+  crawl, roll, get-up) lies for at most 47% of a take.
 """
 
 from __future__ import annotations
@@ -21,10 +27,37 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..character.kinematics import skeleton_fk
+from ..character.skeleton import body_index, smpl_skeleton
+from .clip import MotionClip
 from .foot import heel_and_toe_heights, sole_points_matrix
 from .retarget import RetargetResult, SourceMotion
 
 RECORD_DIR = "retarget"
+LYING_TILT_DEG = 20.0
+LYING_FLAG_FRACTION = 0.8
+
+
+def _near_horizontal(start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    d = end - start
+    return np.abs(d[:, 2]) < np.sin(np.radians(LYING_TILT_DEG)) * np.linalg.norm(d, axis=-1)
+
+
+def lying_fraction(body_pos: np.ndarray) -> float:
+    """Share of frames of ``body_pos`` (T, 24, 3; Z up) in which the body lies along the floor."""
+    pelvis, head = body_pos[:, body_index("Pelvis")], body_pos[:, body_index("Head")]
+    knees = 0.5 * (body_pos[:, body_index("L_Knee")] + body_pos[:, body_index("R_Knee")])
+    return float((_near_horizontal(pelvis, head) & _near_horizontal(pelvis, knees)).mean())
+
+
+def clips_lying_fraction(paths: list[Path]) -> float:
+    """:func:`lying_fraction` over all frames of the clip files of one take (raises ClipError)."""
+    frames = []
+    for path in paths:
+        clip = MotionClip.load(path)
+        pos, _ = skeleton_fk(smpl_skeleton(), torch.from_numpy(clip.root_pos).double(), torch.from_numpy(clip.local_rot).double())
+        frames.append(pos.numpy())
+    return lying_fraction(np.concatenate(frames))
 
 
 def quality_record(result: RetargetResult, source: SourceMotion) -> dict[str, np.ndarray]:
@@ -59,6 +92,7 @@ def quality_record(result: RetargetResult, source: SourceMotion) -> dict[str, np
         "mapped_bodies": np.asarray(bodies, dtype=np.int32),
         "fps": np.float64(source.fps),
         "scale": np.float64(result.scale),
+        "lying_fraction": np.float64(lying_fraction(result.smpl_positions.numpy())),
     }
 
 

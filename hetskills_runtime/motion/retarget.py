@@ -56,11 +56,13 @@ class JointMapError(ValueError):
 @dataclass(frozen=True)
 class JointMap:
     """SMPL body name -> source joint name. ``orient`` lists the SMPL bodies whose
-    orientation is matched in pass 2 (default: all mapped ones)."""
+    orientation is matched in pass 2 (default: all mapped ones). ``up`` is the up axis ("y"
+    or "z") of the BVH files the map is written for, when it names one (a YAML's ``up:``)."""
 
     name: str
     pairs: dict[str, str]
     orient: tuple[str, ...] | None = None
+    up: str | None = None
 
     def resolve(self, source: SourceMotion) -> tuple[list[int], list[int]]:
         unknown_bodies = [b for b in self.pairs if b not in BODY_NAMES]

@@ -48,6 +48,7 @@ class SourceFile:
     humanml3d: tuple | None = None  # (IndexRow, output name, mirror?, HumanML3D root) of one cut
     caption_spans: list[list[float]] = field(default_factory=list)  # seconds, per caption (HumanML3D)
     joint_map: Path | None = None  # YAML joint map for a BVH that matches no preset
+    up: str | None = None  # a BVH's up axis, "y" or "z" (None: its joint map's ``up:``, else Y)
     segment_seconds: float | None = None  # cut the imported clip into segments of at most this length
     segment_overlap: float = SEGMENT_OVERLAP
     fit_chair: bool = False  # a sitting clip: fit the chair it sits on (motion/scene_fit.py)
@@ -80,7 +81,7 @@ def _bandai(root: Path, folder_name: str, prefix: str) -> list[SourceFile]:
             try:
                 label = json.loads(label_file.read_text())
                 content, style = contents[label["content"]], styles[label["style"]]
-            except (ValueError, KeyError, IndexError):
+            except (OSError, ValueError, KeyError, IndexError):
                 pass  # fall back to the file name's labels
         clip_id = f"{prefix}_{content}_{style}_{take}"
         out.append(

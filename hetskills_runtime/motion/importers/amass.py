@@ -10,6 +10,7 @@ clips use the neutral SMPL skeleton.
 from __future__ import annotations
 
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +49,7 @@ def _missing_keys(path: Path, keys: set[str]) -> list[str]:
 def _get(path: Path, data: np.lib.npyio.NpzFile, key: str) -> np.ndarray:
     try:
         return data[key]
-    except ValueError as exc:  # e.g. an object array with allow_pickle=False
+    except (ValueError, EOFError, OSError, zipfile.BadZipFile, zlib.error) as exc:  # an object array with allow_pickle=False, a damaged member
         raise ClipError(f"{path}: cannot read '{key}' ({exc})") from None
 
 
