@@ -231,7 +231,7 @@ def test_split_lafan1_subject_5_and_samp_ten_percent_per_kind(discovered):
         kind = [f for f in samp if f.tags["content"] == content]
         expected = sorted(kind, key=lambda f: hashlib.sha1(f.clip_id.encode()).hexdigest())[:count]
         assert {f.clip_id for f in kind if f.split == "test"} == {f.clip_id for f in expected}
-    assert all(f.fit_chair == (f.tags["content"] == "sit") for f in samp)
+    assert all(f.fit_scene == {"sit": "chair", "lie_down": "couch"}.get(f.tags["content"]) for f in samp)
 
 
 def test_discover_is_deterministic(discovered):

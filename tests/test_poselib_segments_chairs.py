@@ -153,7 +153,7 @@ def test_tracking_world_moves_each_envs_chairs_to_its_clip():
     library = MotionLibrary.from_clips([MotionClip(30.0, pos, rot, "stand"), MotionClip(30.0, pos, rot, "sit")])
     library.entries[1].scene = [{"kind": "chair", "name": "chair", "position": [1.0, 2.0, 0.0], "yaw": 0.5, "seat_height": 0.4}]
     task = TrackingTask(library, TrackingConfig(num_envs=3))
-    assert task.chairs.count == 1
+    assert task.furniture.names == ["clip_chair0"]
     task.reset(clip_ids=torch.tensor([0, 1, 1]), times=torch.zeros(3))
     task.step(task.reference(1).hinge_pos)
     m = task.model.mj
@@ -183,3 +183,35 @@ def test_seated_share_counts_reference_seated_frames_with_the_pelvis_on_the_seat
     # A fault after 5 steps: the seated frames it never reached count as off the seat.
     assert _seated_result(seated, [0.02] * 5) == {"seated_frames": 8, "seated_pelvis_ok": 3 / 8}  # frames 3-5 reached
     assert _seated_result(None, distance) == {}
+
+
+def test_couch_is_fitted_under_a_lying_body_and_placed_with_its_top_at_the_fitted_height():
+    from hetskills_runtime.motion.scene_fit import COUCH_LENGTH, COUCH_WIDTH, fit_couch, lying_frames
+
+    frames = 61
+    rot = np.zeros((frames, 24, 4), np.float32)
+    rot[..., 0] = 1
+    # Lying face down along +x at 0.4 m: the pelvis turned 90 degrees about y points the body's +z (head) along +x.
+    half = math.radians(90) / 2
+    rot[30:, 0] = [math.cos(half), 0.0, math.sin(half), 0.0]
+    pos = np.zeros((frames, 3), np.float32)
+    pos[:30, 2] = 0.95
+    pos[30:] = [0.5, 0.0, 0.4]
+    clip = MotionClip(30.0, pos, rot, "lie")
+    assert lying_frames(clip).tolist() == [False] * 31 + [True] * 30  # frame 30 jumps there: not slow
+    (couch,) = fit_couch(clip)
+    assert couch["kind"] == "platform" and couch["size"][:2] == [COUCH_LENGTH, COUCH_WIDTH]
+    assert abs(couch["yaw"]) < 0.05  # the body's long axis: pelvis -> head along +x
+    assert 0.2 < couch["size"][2] < 0.4  # under the back: the pelvis at 0.4 m lies on its 0.1 m capsule
+    # Centred on the lying body: the legs reach about 0.9 m behind the pelvis (at x = 0.5), the head 0.7 m ahead.
+    assert 0.2 < couch["position"][0] < 0.7 and abs(couch["position"][1]) < 0.05
+    library = MotionLibrary.from_clips([clip])
+    library.entries[0].scene = [couch]
+    task = TrackingTask(library, TrackingConfig(num_envs=1))
+    assert task.furniture.names == ["clip_couch0"]
+    task.reset(clip_ids=torch.tensor([0]), times=torch.zeros(1))
+    task.step(task.reference(1).hinge_pos)
+    m = task.model.mj
+    k = task.model.mocap_index("clip_couch0")
+    np.testing.assert_allclose(task.sim.controls[0, -1, m.nu + 3 * k + 2], couch["size"][2] - 1.0, atol=1e-6)
+    task.close()

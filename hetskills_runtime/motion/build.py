@@ -158,10 +158,10 @@ def import_file(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) 
     tags = dict(sf.tags, source_sha1=file_digest(sf.path), importer_version=str(IMPORTER_VERSION))
     if sf.kind == "bvh" and _up_axis(sf) != "y":
         tags["up"] = _up_axis(sf)  # a rebuild with another up axis re-imports the file
-    if sf.fit_chair:
-        from .scene_fit import SCENE_FIT_VERSION, fit_chairs
+    if sf.fit_scene:
+        from .scene_fit import SCENE_FIT_VERSION, fit_scene
 
-        scene = fit_chairs(clip, name="chair")
+        scene = fit_scene(clip, sf.fit_scene)
         tags["scene_fit_version"] = str(SCENE_FIT_VERSION)
     bounds = segment_bounds(clip.num_frames, clip.fps, sf.segment_seconds, sf.segment_overlap) if sf.segment_seconds else [(0, clip.num_frames)]
     entries = []
@@ -235,7 +235,7 @@ def _reusable(entries: list[ClipEntry], sf: SourceFile, library: Path, fps: floa
         up = _up_axis(sf) if sf.kind == "bvh" else "y"
     except (OSError, JointMapError):
         return False  # unreadable now: importing it says why
-    if sf.fit_chair:
+    if sf.fit_scene:
         from .scene_fit import SCENE_FIT_VERSION
 
         if any(e.tags.get("scene_fit_version") != str(SCENE_FIT_VERSION) for e in entries):

@@ -38,6 +38,9 @@ SCENE_FIT_VERSION = 2
 # The fixed chair geometry the simulator uses for clip chairs (sim/scene.py Chair defaults).
 SEAT_DEPTH = 0.45
 BACK_THICKNESS = 0.05
+# The fixed couch footprint (a platform; sim/tasks/clip_scene.py): long and wide enough for a lying SMPL body.
+COUCH_LENGTH = 2.0
+COUCH_WIDTH = 0.8
 
 
 @dataclass(frozen=True)
@@ -111,6 +114,83 @@ def seated_runs(clip: MotionClip, cfg: ChairFitConfig | None = None) -> list[tup
     speed[1:] = np.linalg.norm(np.diff(clip.root_pos[:, :2], axis=0), axis=1) * clip.fps
     mask = (z < z.min() + cfg.seated_margin) & (speed < cfg.seated_speed)
     return [(a, b) for a, b in _runs(mask) if (b - a) / clip.fps >= cfg.min_seated_seconds]
+
+
+@dataclass(frozen=True)
+class CouchFitConfig:
+    lying_pelvis: float = 0.55  # m: the pelvis below this ...
+    lying_head: float = 0.65  # ... and the head below this: lying, not sitting (the seated head is above 0.9 m)
+    lying_speed: float = 0.25  # m/s, pelvis horizontal speed
+    min_lying_seconds: float = 1.0
+    surface_clearance: float = 0.01  # m: the surface a little below the back, never above it
+
+
+def lying_frames(clip: MotionClip, cfg: CouchFitConfig | None = None) -> np.ndarray:
+    """(T,) frames in which the clip lies (pelvis and head low, pelvis slow), in runs of at least ``min_lying_seconds``."""
+    cfg = cfg or CouchFitConfig()
+    from .clip import derive
+
+    pos = derive(clip).body_pos
+    head = BODY_NAMES.index("Head")
+    speed = np.zeros(clip.num_frames)
+    speed[1:] = np.linalg.norm(np.diff(clip.root_pos[:, :2], axis=0), axis=1) * clip.fps
+    mask = (pos[:, 0, 2] < cfg.lying_pelvis) & (pos[:, head, 2] < cfg.lying_head) & (speed < cfg.lying_speed)
+    keep = np.zeros_like(mask)
+    for a, b in _runs(mask):
+        if (b - a) / clip.fps >= cfg.min_lying_seconds:
+            keep[a:b] = True
+    return keep
+
+
+def fit_couch(clip: MotionClip, cfg: CouchFitConfig | None = None, name: str = "couch") -> list[dict]:
+    """The couch the clip lies on, as a :class:`~..sim.scene.Platform` dict (world frame), or [].
+
+    Its top is the median lowest point of the trunk and head geoms while lying, less the
+    clearance; its long axis runs along the lying body (pelvis to head); its fixed
+    footprint (COUCH_LENGTH x COUCH_WIDTH) is centred on the lying bodies' extent.
+    """
+    cfg = cfg or CouchFitConfig()
+    frames = np.flatnonzero(lying_frames(clip, cfg))
+    if len(frames) == 0:
+        return []
+    from .clip import derive
+
+    pos = derive(clip).body_pos[frames]
+    head = BODY_NAMES.index("Head")
+    axis = np.median(pos[:, head, :2] - pos[:, 0, :2], axis=0)
+    axis = axis / max(float(np.linalg.norm(axis)), 1e-9)
+    across = np.array([-axis[1], axis[0]])
+    flat = pos[..., :2].reshape(-1, 2)
+    along_span = (flat @ axis).min(), (flat @ axis).max()
+    across_span = (flat @ across).min(), (flat @ across).max()
+    centre = axis * sum(along_span) / 2 + across * sum(across_span) / 2
+    m, hinge_adr, _, trunk_geoms = _model()
+    body = {n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in ("Neck", "Head")}
+    geoms = trunk_geoms + [g for g in range(m.ngeom) if m.geom_bodyid[g] in body.values()]
+    d = mujoco.MjData(m)
+    hinges = local_rot_to_hinges(torch.from_numpy(clip.local_rot).double()).numpy()
+    lowest = []
+    for f in frames[:: max(1, len(frames) // 60)]:
+        d.qpos[:3] = clip.root_pos[f]
+        d.qpos[3:7] = clip.local_rot[f, 0]
+        d.qpos[hinge_adr] = hinges[f]
+        mujoco.mj_kinematics(m, d)
+        lowest.append(min(-_extent(d, m, g, np.array([0.0, 0.0, -1.0])) for g in geoms))
+    height = float(np.median(lowest)) - cfg.surface_clearance
+    return [{
+        "kind": "platform", "name": name, "size": [COUCH_LENGTH, COUCH_WIDTH, round(height, 4)],
+        "position": [round(float(centre[0]), 4), round(float(centre[1]), 4), 0.0],
+        "yaw": round(float(math.atan2(axis[1], axis[0])), 4),
+    }]
+
+
+def fit_scene(clip: MotionClip, kind: str) -> list[dict]:
+    """What a clip rests on: ``kind`` "chair" (:func:`fit_chairs`) or "couch" (:func:`fit_couch`)."""
+    if kind == "chair":
+        return fit_chairs(clip, name="chair")
+    if kind == "couch":
+        return fit_couch(clip, name="couch")
+    raise ValueError(f"scene fit kind must be 'chair' or 'couch', got {kind!r}")
 
 
 def seated_on(clip: MotionClip, seat_height: float, cfg: ChairFitConfig | None = None, above_seat: float = 0.22) -> np.ndarray:

@@ -51,7 +51,7 @@ class SourceFile:
     up: str | None = None  # a BVH's up axis, "y" or "z" (None: its joint map's ``up:``, else Y)
     segment_seconds: float | None = None  # cut the imported clip into segments of at most this length
     segment_overlap: float = SEGMENT_OVERLAP
-    fit_chair: bool = False  # a sitting clip: fit the chair it sits on (motion/scene_fit.py)
+    fit_scene: str | None = None  # "chair" (a sitting clip) or "couch" (lying down): fit what it rests on (motion/scene_fit.py)
 
 
 def file_digest(path: Path) -> str:
@@ -157,7 +157,7 @@ def _samp_unihsi(root: Path) -> list[SourceFile]:
         out.append(
             SourceFile(
                 npy, SAMP_UNIHSI, "poselib", f"samp_{short}", "amp_humanoid", 1.0, tags,
-                segment_seconds=SEGMENT_SECONDS, fit_chair=content == "sit",
+                segment_seconds=SEGMENT_SECONDS, fit_scene={"sit": "chair", "lie_down": "couch"}.get(content),
             )
         )
     # A fixed 10% of each kind: the clips with the smallest sha1(clip id).

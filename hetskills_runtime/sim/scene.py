@@ -165,10 +165,12 @@ class Platform(SceneObject):
         x, y, z = self.position
         return (x, y, z + self.size[2])
 
-    def mjcf(self) -> str:
+    def mjcf(self, mocap: bool = False) -> str:
+        """The platform's body; ``mocap`` makes it a mocap body (see :meth:`Chair.mjcf`)."""
         sx, sy, sz = self.size
+        mocap_attr = ' mocap="true"' if mocap else ""
         return (
-            f'<body name="{self.name}" pos="{_fmt(*self.position)}" quat="{_fmt(*_yaw_quat(self.yaw))}">'
+            f'<body name="{self.name}" pos="{_fmt(*self.position)}" quat="{_fmt(*_yaw_quat(self.yaw))}"{mocap_attr}>'
             f'<geom name="{self.name}_geom" type="box" pos="0 0 {sz / 2:.6g}" size="{_fmt(sx / 2, sy / 2, sz / 2)}" '
             f'{self._contact_attrs(self.friction)} rgba="{_fmt(*self.rgba)}"/>'
             f"{self._site()}</body>"

@@ -7,9 +7,9 @@ iterations: 100000
 checkpoint_minutes: 5
 update_threads: 2
 out: runs/tracking_broad_cpu
-# Lying-down clips rest on a sofa that is not fitted yet (the reference pelvis lies 0.25 m above the floor
-# with nothing under it), so they cannot be held; they stay in the library for the other stages.
-exclude_content: [lie_down]
+# Every train clip, lying down included (on the couch fitted to it; until iteration 25228 they were left
+# out: exclude_content: [lie_down], before the couch fit existed).
+exclude_content: []
 decoder: {num_parts: 2, latent_dim: 64, state_feature_dim: 512, state_hidden: [512], controller_hidden: [512, 256]}
 encoder: {num_parts: 2, latent_dim: 64, future_frames: 2, hidden: [512, 256]}
 critic_hidden: [512, 256]

@@ -1,66 +1,108 @@
-"""The objects a library's clips were captured with, placed in each environment's world.
+"""The furniture a library's clips were captured with, placed in each environment's world.
 
-A clip's manifest entry may carry scene objects (``ClipEntry.scene``: the chair of a sitting
-clip, fitted from its motion). One world serves every clip, so the model holds K mocap chairs
-(K = the most any clip has), and each reset moves an environment's chairs to its new clip's
-poses; an environment whose clip has fewer chairs parks the rest far below the floor. Mocap
-bodies collide like static geometry but can move between episodes.
+A clip's manifest entry may carry scene objects (``ClipEntry.scene``, fitted from its motion by
+``motion/scene_fit.py``): the chair of a sitting clip, the couch (a platform) of a lying one.
+One world serves every clip, so the model holds, per kind, K mocap bodies (K = the most any
+clip has), and each reset moves an environment's bodies to its new clip's poses; an
+environment whose clip has fewer parks the rest far below the floor. Mocap bodies collide like
+static geometry but can move between episodes.
 
-The fixed geometry is the default :class:`~..scene.Chair` (seat 0.45 x 0.45 m, back 0.45 m)
-built at ``REFERENCE_SEAT_HEIGHT``; a clip's seat height moves the whole chair up or down.
+Each kind has one fixed geometry, built at a reference height; a clip's height moves the
+whole body up or down (the rest of it sinks under the floor, where nothing touches it):
+
+- chair: the default :class:`~..scene.Chair` (seat 0.45 x 0.45 m, back 0.45 m) at seat
+  height ``REFERENCE_SEAT_HEIGHT``;
+- couch: a :class:`~..scene.Platform` of the clip's footprint (the fit uses one fixed
+  footprint) and ``REFERENCE_COUCH_HEIGHT`` tall.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 
 from ..backend import SimBackend
-from ..scene import Chair, Scene
+from ..scene import Chair, Platform, Scene
 
 REFERENCE_SEAT_HEIGHT = 0.45
+REFERENCE_COUCH_HEIGHT = 1.0
 PARKED_POSITION = (0.0, 0.0, -20.0)
 
 
-class ClipChairs:
-    """Per-clip chair poses (C, K, 3)/(C, K, 4) and the K mocap bodies that carry them."""
+@dataclass(frozen=True)
+class _Kind:
+    kind: str  # the scene object kind in ClipEntry.scene
+    prefix: str  # mocap body names: <prefix><k>
+
+    def parse(self, obj: dict):
+        return Chair.model_validate(obj) if self.kind == "chair" else Platform.model_validate(obj)
+
+    def lift(self, obj) -> float:
+        """How far the fixed geometry moves up to put this object's surface where the clip has it."""
+        if self.kind == "chair":
+            return obj.seat_height - REFERENCE_SEAT_HEIGHT
+        return obj.size[2] - REFERENCE_COUCH_HEIGHT
+
+    def mjcf(self, name: str, template) -> str:
+        if self.kind == "chair":
+            return Chair(name=name, position=PARKED_POSITION, seat_height=REFERENCE_SEAT_HEIGHT).mjcf(mocap=True)
+        size = (template.size[0], template.size[1], REFERENCE_COUCH_HEIGHT)
+        return Platform(name=name, position=PARKED_POSITION, size=size, rgba=(0.45, 0.5, 0.62, 1.0)).mjcf(mocap=True)
+
+
+KINDS = (_Kind("chair", "clip_chair"), _Kind("platform", "clip_couch"))
+
+
+class ClipFurniture:
+    """Per-clip poses (C, K, 3)/(C, K, 4) of each kind's K mocap bodies."""
 
     def __init__(self, scenes: list[list[dict]]):
-        chairs = [[Chair.model_validate(o) for o in objects if o.get("kind") == "chair"] for objects in scenes]
-        self.count = max((len(c) for c in chairs), default=0)
-        self.names = [f"clip_chair{k}" for k in range(self.count)]
-        num_clips = len(chairs)
-        self.pos = torch.tensor(PARKED_POSITION).repeat(num_clips, self.count, 1)
-        self.rot = torch.tensor([1.0, 0.0, 0.0, 0.0]).repeat(num_clips, self.count, 1)
-        for c, clip_chairs in enumerate(chairs):
-            for k, chair in enumerate(clip_chairs):
-                x, y, z = chair.position
-                self.pos[c, k] = torch.tensor([x, y, z + chair.seat_height - REFERENCE_SEAT_HEIGHT])
-                self.rot[c, k] = torch.tensor([math.cos(chair.yaw / 2), 0.0, 0.0, math.sin(chair.yaw / 2)])
-        self.has_chair = torch.tensor([bool(c) for c in chairs], dtype=torch.bool)
+        self.names: list[str] = []
+        self._bodies: list[str] = []
+        self._xml: list[str] = []
+        pos_rows, rot_rows = [], []
+        for kind in KINDS:
+            objects = [[kind.parse(o) for o in objs if o.get("kind") == kind.kind] for objs in scenes]
+            count = max((len(o) for o in objects), default=0)
+            template = next((o[0] for o in objects if o), None)
+            for k in range(count):
+                name = f"{kind.prefix}{k}"
+                self.names.append(name)
+                self._xml.append(kind.mjcf(name, template))
+                pos = torch.tensor(PARKED_POSITION).repeat(len(scenes), 1)
+                rot = torch.tensor([1.0, 0.0, 0.0, 0.0]).repeat(len(scenes), 1)
+                for c, clip_objects in enumerate(objects):
+                    if k < len(clip_objects):
+                        obj = clip_objects[k]
+                        x, y, z = obj.position
+                        pos[c] = torch.tensor([x, y, z + kind.lift(obj)])
+                        rot[c] = torch.tensor([math.cos(obj.yaw / 2), 0.0, 0.0, math.sin(obj.yaw / 2)])
+                pos_rows.append(pos)
+                rot_rows.append(rot)
+        self.count = len(self.names)
+        self.pos = torch.stack(pos_rows, 1) if pos_rows else torch.zeros(len(scenes), 0, 3)
+        self.rot = torch.stack(rot_rows, 1) if rot_rows else torch.zeros(len(scenes), 0, 4)
 
     def mjcf_worldbody(self) -> list[str]:
-        return [
-            Chair(name=name, position=PARKED_POSITION, seat_height=REFERENCE_SEAT_HEIGHT).mjcf(mocap=True)
-            for name in self.names
-        ]
+        return list(self._xml)
 
     def place(self, sim: SimBackend, clip_of_env: Tensor) -> None:
-        """Moves every environment's chairs to those of its clip."""
+        """Moves every environment's furniture to that of its clip."""
         for k, name in enumerate(self.names):
             sim.set_mocap(name, self.pos[clip_of_env, k], self.rot[clip_of_env, k])
 
 
 class CombinedScene:
-    """A program or task scene plus the clip chairs, as one object for :class:`~..model.SimModel`."""
+    """A program or task scene plus the clip furniture, as one object for :class:`~..model.SimModel`."""
 
-    def __init__(self, scene: Scene | None, chairs: ClipChairs):
-        self.scene, self.chairs = scene, chairs
+    def __init__(self, scene: Scene | None, furniture: ClipFurniture):
+        self.scene, self.furniture = scene, furniture
 
     def mjcf_worldbody(self) -> list[str]:
-        return (list(self.scene.mjcf_worldbody()) if self.scene is not None else []) + self.chairs.mjcf_worldbody()
+        return (list(self.scene.mjcf_worldbody()) if self.scene is not None else []) + self.furniture.mjcf_worldbody()
 
     def __getattr__(self, name: str):  # free_objects, initial_object_pose, ... of the program scene
         if self.scene is None:

@@ -24,7 +24,7 @@ from ..backend import HumanoidState, SimReadout, make_backend
 from ..model import SimConfig, SimModel
 from .. import fused_kernels
 from ..observations import GOAL_FRAME_DIM, PROPRIO_DIM, tracking_features
-from .clip_scene import ClipChairs, CombinedScene
+from .clip_scene import ClipFurniture, CombinedScene
 from .sampling import FailureRateSampler
 from .tracking_rewards import TERM_NAMES, TrackingRewardConfig, tracking_reward
 
@@ -89,9 +89,9 @@ class TrackingTask:
     def __init__(self, library: MotionLibrary, config: TrackingConfig | None = None, scene=None):
         self.cfg = config or TrackingConfig()
         self.library = library
-        # The chairs of sitting clips (ClipEntry.scene), moved to each episode's clip at reset.
-        self.chairs = ClipChairs([e.scene for e in library.entries])
-        self.model = SimModel(self.cfg.sim, CombinedScene(scene, self.chairs) if self.chairs.count else scene)
+        # The chairs and couches of sitting and lying clips (ClipEntry.scene), moved to each episode's clip at reset.
+        self.furniture = ClipFurniture([e.scene for e in library.entries])
+        self.model = SimModel(self.cfg.sim, CombinedScene(scene, self.furniture) if self.furniture.count else scene)
         self.num_envs = self.cfg.num_envs
         self.sim = make_backend(self.cfg.backend, self.model, self.num_envs, self.cfg.seed)
         self.dt = self.cfg.sim.control_dt
@@ -128,8 +128,8 @@ class TrackingTask:
         times = torch.as_tensor(times, dtype=torch.float64)
         self.clip[ids], self.time[ids], self.elapsed[ids] = clips, times, 0.0
         refs = self._references(clips, times)
-        if self.chairs.count:
-            self.chairs.place(self.sim, self.clip)
+        if self.furniture.count:
+            self.furniture.place(self.sim, self.clip)
         self.readout = self.sim.reset(ids, reference_to_sim_state(refs[0], self.cfg.init_height_offset))
         self.prev_action[ids] = refs[0].hinge_pos
         return refs
