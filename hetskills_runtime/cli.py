@@ -239,6 +239,26 @@ def data_list(library: Optional[Path] = LibraryOption, split: Optional[str] = ty
     console.print(table)
 
 
+@data_app.command("caption")
+def data_caption(
+    library: Optional[Path] = LibraryOption,
+    overrides: Optional[Path] = typer.Option(None, "--overrides", help="caption override YAML (default: hetskills_runtime/motion/data/caption_overrides.yaml)"),
+    force: bool = typer.Option(False, "--force", help="re-caption every segment / SAMP clip, current or not"),
+) -> None:
+    """Captions from motion for the library's segments and SAMP clips, in its manifest (no rebuild)."""
+    from .motion.caption_overrides import DEFAULT_OVERRIDES
+    from .motion.clip import ClipError
+    from .motion.recaption import recaption
+
+    try:
+        summary = recaption(library_dir(library), overrides or DEFAULT_OVERRIDES, force=force)
+    except (FileNotFoundError, ValueError, ClipError) as exc:
+        fail(str(exc))
+    console.print(f"captioned {len(summary.captioned)} clips from motion, {len(summary.overridden)} from overrides, {summary.unchanged} already current")
+    for o in summary.unused_overrides:
+        err_console.print(f"[yellow]warning:[/] {o.where}: matches no clip (clip '{o.clip}')", highlight=False, soft_wrap=True)
+
+
 @data_app.command("render")
 def data_render(
     clip_id: str = typer.Argument(..., help="clip id (see `hetskills data list`)"),

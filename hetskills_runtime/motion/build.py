@@ -4,7 +4,9 @@ Each source file is imported, retargeted to SMPL (BVH, DeepMimic, poselib), meas
 (:mod:`.quality`), resampled to the library rate and written as ``clips/<id>.npz`` with its
 record ``retarget/<id>.npz``. A long take (``SourceFile.segment_seconds``) is written as
 overlapping segments ``<id>_s<k>`` that name the take; a sitting clip gets the chair fitted
-from its motion (:mod:`.scene_fit`) in its manifest entry. Files run in worker processes, one torch thread each. The
+from its motion (:mod:`.scene_fit`) in its manifest entry. Segments and SAMP clips, which have no
+labels, are captioned from their own frames (:mod:`.recaption`, :mod:`.captioner`) unless
+``caption_overrides.yaml`` gives their sentences. Files run in worker processes, one torch thread each. The
 manifest is rewritten after every finished clip, so an interrupted build keeps its work;
 a second build reuses every clip whose source digest and importer version are unchanged.
 A file that cannot be imported is skipped with a one-line reason, whatever the error, even
@@ -24,9 +26,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator
 
+from .caption_overrides import DEFAULT_OVERRIDES, CaptionOverride, load_caption_overrides
 from .clip import ClipError
 from .library import ClipEntry, Manifest, SkippedFile
 from .quality import RECORD_DIR, quality_record, save_record
+from .recaption import captioned_by_motion, motion_caption_entry, refresh_motion_captions
 from .retarget import JointMapError, RetargetConfig
 from .sources import SourceFile, discover, file_digest
 
@@ -46,6 +50,7 @@ class BuildConfig:
     extra: list[SourceFile] = field(default_factory=list)  # user sources (AMASS, SAMP, HumanML3D)
     joint_map: Path | None = None  # YAML joint map for BVH files that match no preset
     up: str | None = None  # up axis ("y" or "z") of BVH files that use no preset; None: the joint map's, else Y
+    caption_overrides: Path | None = DEFAULT_OVERRIDES  # hand-written captions for listed segments (None: none)
 
 
 @dataclass
@@ -134,9 +139,10 @@ def _joint_map(sf: SourceFile, joint_names: list[str]):
     return found
 
 
-def import_file(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) -> list[ClipEntry]:
+def import_file(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig, overrides: list[CaptionOverride] | None = None) -> list[ClipEntry]:
     """Imports one file into ``library`` (one clip, or the segments of a long take); raises one
-    of IMPORT_ERRORS on bad input."""
+    of IMPORT_ERRORS on bad input. Segments and SAMP clips get captions from their own frames, or
+    from ``overrides`` (default: the checked-in override file)."""
     import torch
 
     from .clip import segment_bounds
@@ -171,12 +177,15 @@ def import_file(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) 
         part = clip.frames(start, end) if segmented else clip
         part.name = clip_id
         part.save(library / CLIP_DIR / f"{clip_id}.npz")
-        entries.append(ClipEntry(
+        entry = ClipEntry(
             id=clip_id, file=f"{CLIP_DIR}/{clip_id}.npz", source=str(sf.path), dataset=sf.dataset,
             captions=sf.captions, caption_spans=sf.caption_spans, tags=tags, split=sf.split,
             duration=part.duration, num_frames=part.num_frames, fps=part.fps,
             take=sf.clip_id if segmented else None, take_start=round(start / clip.fps, 6), scene=scene,
-        ))
+        )
+        if captioned_by_motion(entry):
+            entry = motion_caption_entry(entry, part, load_caption_overrides() if overrides is None else overrides)
+        entries.append(entry)
     return entries
 
 
@@ -189,14 +198,16 @@ def _reason(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def _worker(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig) -> Outcome:
+def _worker(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig, overrides: list[CaptionOverride] | None = None) -> Outcome:
     try:
-        return import_file(sf, library, fps, cfg), None
+        return import_file(sf, library, fps, cfg, overrides), None
     except Exception as exc:  # any failure on one file skips that file, never the build
         return None, _reason(exc)
 
 
-def _in_processes(todo: list[SourceFile], workers: int, library: Path, fps: float, cfg: RetargetConfig) -> Iterator[tuple[SourceFile, Outcome]]:
+def _in_processes(
+    todo: list[SourceFile], workers: int, library: Path, fps: float, cfg: RetargetConfig, overrides: list[CaptionOverride] | None = None,
+) -> Iterator[tuple[SourceFile, Outcome]]:
     """``_worker`` on every file, in ``workers`` one-process pools given one file at a time, so that a
     process that dies is pinned on its file (which is skipped) and only its pool is replaced."""
     queue = list(reversed(todo))
@@ -206,7 +217,7 @@ def _in_processes(todo: list[SourceFile], workers: int, library: Path, fps: floa
     def submit(slot: int) -> None:
         if queue:
             sf = queue.pop()
-            running[pools[slot].submit(_worker, sf, library, fps, cfg)] = (sf, slot)
+            running[pools[slot].submit(_worker, sf, library, fps, cfg, overrides)] = (sf, slot)
 
     try:
         for slot in range(workers):
@@ -250,6 +261,25 @@ def _reusable(entries: list[ClipEntry], sf: SourceFile, library: Path, fps: floa
     )
 
 
+def _reused_entries(previous: list[ClipEntry], sf: SourceFile, library: Path, overrides: list[CaptionOverride]) -> list[ClipEntry] | None:
+    """The entries of a reused file with labels, captions and split from the current discovery,
+    not the old manifest; captions from motion are redone from the clip file unless still current.
+    None when a clip file cannot be read (the file is then imported again)."""
+    out = []
+    for entry in previous:
+        entry = entry.model_copy(update={"split": sf.split, "dataset": sf.dataset})
+        if not sf.captions and captioned_by_motion(entry):
+            try:
+                entry = refresh_motion_captions(entry, library, overrides)
+            except ClipError:
+                return None
+        else:
+            tags = {k: v for k, v in entry.tags.items() if k not in ("caption_source", "captioner_version")}
+            entry = entry.model_copy(update={"captions": sf.captions, "tags": tags})
+        out.append(entry)
+    return out
+
+
 def build_library(cfg: BuildConfig, progress: Callable[[str, int, int], None] | None = None) -> BuildSummary:
     start = time.time()
     library = Path(cfg.library)
@@ -262,6 +292,7 @@ def build_library(cfg: BuildConfig, progress: Callable[[str, int, int], None] | 
         files = [f for f in files if any(f.clip_id == o or f.clip_id.startswith(o) for o in cfg.only)]
     if not files:
         raise FileNotFoundError(f"{cfg.source}: no importable motion files found")
+    overrides = load_caption_overrides(cfg.caption_overrides) if cfg.caption_overrides is not None else []  # a bad file stops here
     (library / CLIP_DIR).mkdir(parents=True, exist_ok=True)
     (library / RECORD_DIR).mkdir(parents=True, exist_ok=True)
     old: dict[str, list[ClipEntry]] = {}  # source clip id (the take of a segment) -> its entries
@@ -274,10 +305,9 @@ def build_library(cfg: BuildConfig, progress: Callable[[str, int, int], None] | 
     reused, todo = [], []
     for sf in files:
         previous = old.get(sf.clip_id, [])
-        if _reusable(previous, sf, library, cfg.fps):
-            # Labels, captions and split come from the current discovery, not the old manifest.
-            for entry in previous:
-                entries[entry.id] = entry.model_copy(update={"captions": sf.captions, "split": sf.split, "dataset": sf.dataset})
+        kept = _reused_entries(previous, sf, library, overrides) if _reusable(previous, sf, library, cfg.fps) else None
+        if kept is not None:
+            entries.update((e.id, e) for e in kept)
             reused.append(sf.clip_id)
         else:
             todo.append(sf)
@@ -297,10 +327,10 @@ def build_library(cfg: BuildConfig, progress: Callable[[str, int, int], None] | 
         progress("", done, len(files))
     workers = max(1, min(cfg.workers, len(todo)))
     if todo and workers == 1:
-        results = ((sf, _worker(sf, library, cfg.fps, cfg.retarget)) for sf in todo)
+        results = ((sf, _worker(sf, library, cfg.fps, cfg.retarget, overrides)) for sf in todo)
         _collect(results, entries, built, skipped, write_manifest, progress, done, len(files))
     elif todo:
-        with closing(_in_processes(todo, workers, library, cfg.fps, cfg.retarget)) as results:
+        with closing(_in_processes(todo, workers, library, cfg.fps, cfg.retarget, overrides)) as results:
             _collect(results, entries, built, skipped, write_manifest, progress, done, len(files))
     write_manifest()
     ordered = sorted(entries.values(), key=rank)
