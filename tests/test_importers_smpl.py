@@ -382,3 +382,21 @@ def test_humanml3d_malformed_index(tmp_path, rows, line, words):
     with pytest.raises(ClipError) as err:
         load_humanml3d(tmp_path, tmp_path)
     assert f"index.csv: line {line}:" in str(err.value) and all(w in str(err.value) for w in words)
+
+
+def test_a_rebuild_that_reuses_humanml3d_cuts_keeps_their_captions(humanml3d, tmp_path):
+    from hetskills_runtime.motion.build import BuildConfig, build_library
+    from hetskills_runtime.motion.sources import user_sources
+
+    root, amass = humanml3d
+    library = tmp_path / "lib"
+
+    def build():
+        return build_library(BuildConfig(None, library, workers=1, extra=user_sources(amass, None, root)))
+
+    first = build()
+    again = build()
+    assert again.reused and not again.built
+    captions = {e.id: e.captions for e in first.entries}
+    assert captions["hml_000000"][:2] == ["a man kicks.", "then he turns left"]
+    assert {e.id: e.captions for e in again.entries} == captions

@@ -100,8 +100,8 @@ def load_source(sf: SourceFile):
         from .importers.amass import load_amass
         from .importers.humanml3d import _import_row
 
-        row, name, mirror, root = sf.humanml3d
-        item = _import_row(row, name, mirror, root, sf.path.parent, lambda _: load_amass(sf.path))
+        row, name, mirror, root, amass_root = sf.humanml3d
+        item = _import_row(row, name, mirror, root, amass_root, lambda _: load_amass(sf.path))
         if isinstance(item, str):
             raise ClipError(f"{root / 'index.csv'}: line {row.line}: {item}")
         sf.captions = [c.text for c in item.captions]
@@ -273,6 +273,8 @@ def _reused_entries(previous: list[ClipEntry], sf: SourceFile, library: Path, ov
                 entry = refresh_motion_captions(entry, library, overrides)
             except ClipError:
                 return None
+        elif sf.kind == "humanml3d":
+            pass  # its captions come from its index row at import (discovery has none): keep them
         else:
             tags = {k: v for k, v in entry.tags.items() if k not in ("caption_source", "captioner_version")}
             entry = entry.model_copy(update={"captions": sf.captions, "tags": tags})

@@ -45,7 +45,7 @@ class SourceFile:
     captions: list[str] = field(default_factory=list)
     split: str = "train"
     character: Path | None = None  # DeepMimic character file
-    humanml3d: tuple | None = None  # (IndexRow, output name, mirror?, HumanML3D root) of one cut
+    humanml3d: tuple | None = None  # (IndexRow, output name, mirror?, HumanML3D root, AMASS root) of one cut
     caption_spans: list[list[float]] = field(default_factory=list)  # seconds, per caption (HumanML3D)
     joint_map: Path | None = None  # YAML joint map for a BVH that matches no preset
     up: str | None = None  # a BVH's up axis, "y" or "z" (None: its joint map's ``up:``, else Y)
@@ -237,7 +237,7 @@ def user_sources(amass: Path | None = None, samp: Path | None = None, humanml3d:
 
         for row, name, mirror in _jobs(read_index(Path(humanml3d)), include_mirrored=False):
             path = amass_file(row.source_path, Path(amass))
-            files.append(SourceFile(path, "humanml3d", "humanml3d", f"hml_{name}", tags={"content": "humanml3d"}, humanml3d=(row, name, mirror, Path(humanml3d))))
+            files.append(SourceFile(path, "humanml3d", "humanml3d", f"hml_{name}", tags={"content": "humanml3d"}, humanml3d=(row, name, mirror, Path(humanml3d), Path(amass))))
     elif amass is not None:
         for path in sorted(Path(amass).rglob("*.npz")):
             if path.name.endswith("shape.npz"):
