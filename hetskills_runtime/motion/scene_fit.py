@@ -30,7 +30,7 @@ from ..character import rotations as R
 from ..character.kinematics import local_rot_to_hinges
 from ..character.mjcf import humanoid_mjcf
 from ..character.skeleton import BODY_NAMES
-from .clip import MotionClip
+from .clip import MotionClip, derive
 
 # Bump when fitting changes what it returns: the build refits (re-imports) the sitting clips.
 SCENE_FIT_VERSION = 2
@@ -104,14 +104,20 @@ def _heading(root_rot: np.ndarray) -> np.ndarray:
     return torch.atan2(forward[:, 1], forward[:, 0]).numpy()
 
 
+def _pelvis_speed(clip: MotionClip) -> np.ndarray:
+    """(T,) horizontal pelvis speed (m/s), 0 at the first frame."""
+    speed = np.zeros(clip.num_frames)
+    speed[1:] = np.linalg.norm(np.diff(clip.root_pos[:, :2], axis=0), axis=1) * clip.fps
+    return speed
+
+
 def seated_runs(clip: MotionClip, cfg: ChairFitConfig | None = None) -> list[tuple[int, int]]:
     """Frame ranges [start, end) in which the clip sits (see the module docstring)."""
     cfg = cfg or ChairFitConfig()
     z = clip.root_pos[:, 2]
     if z.max() - z.min() < cfg.min_drop:
         return []
-    speed = np.zeros(len(z))
-    speed[1:] = np.linalg.norm(np.diff(clip.root_pos[:, :2], axis=0), axis=1) * clip.fps
+    speed = _pelvis_speed(clip)
     mask = (z < z.min() + cfg.seated_margin) & (speed < cfg.seated_speed)
     return [(a, b) for a, b in _runs(mask) if (b - a) / clip.fps >= cfg.min_seated_seconds]
 
@@ -125,15 +131,13 @@ class CouchFitConfig:
     surface_clearance: float = 0.01  # m: the surface a little below the back, never above it
 
 
-def lying_frames(clip: MotionClip, cfg: CouchFitConfig | None = None) -> np.ndarray:
-    """(T,) frames in which the clip lies (pelvis and head low, pelvis slow), in runs of at least ``min_lying_seconds``."""
+def lying_frames(clip: MotionClip, cfg: CouchFitConfig | None = None, body_pos: np.ndarray | None = None) -> np.ndarray:
+    """(T,) frames in which the clip lies (pelvis and head low, pelvis slow), in runs of at least
+    ``min_lying_seconds``; ``body_pos`` is ``derive(clip).body_pos`` when the caller has it."""
     cfg = cfg or CouchFitConfig()
-    from .clip import derive
-
-    pos = derive(clip).body_pos
+    pos = derive(clip).body_pos if body_pos is None else body_pos
     head = BODY_NAMES.index("Head")
-    speed = np.zeros(clip.num_frames)
-    speed[1:] = np.linalg.norm(np.diff(clip.root_pos[:, :2], axis=0), axis=1) * clip.fps
+    speed = _pelvis_speed(clip)
     mask = (pos[:, 0, 2] < cfg.lying_pelvis) & (pos[:, head, 2] < cfg.lying_head) & (speed < cfg.lying_speed)
     keep = np.zeros_like(mask)
     for a, b in _runs(mask):
@@ -150,12 +154,11 @@ def fit_couch(clip: MotionClip, cfg: CouchFitConfig | None = None, name: str = "
     footprint (COUCH_LENGTH x COUCH_WIDTH) is centred on the lying bodies' extent.
     """
     cfg = cfg or CouchFitConfig()
-    frames = np.flatnonzero(lying_frames(clip, cfg))
+    all_pos = derive(clip).body_pos
+    frames = np.flatnonzero(lying_frames(clip, cfg, all_pos))
     if len(frames) == 0:
         return []
-    from .clip import derive
-
-    pos = derive(clip).body_pos[frames]
+    pos = all_pos[frames]
     head = BODY_NAMES.index("Head")
     axis = np.median(pos[:, head, :2] - pos[:, 0, :2], axis=0)
     axis = axis / max(float(np.linalg.norm(axis)), 1e-9)
@@ -198,8 +201,7 @@ def seated_on(clip: MotionClip, seat_height: float, cfg: ChairFitConfig | None =
     ``above_seat`` above it (seated: about 0.16 m; standing: 0.5 m) and slow. Works on a segment
     that starts or ends seated, where :func:`seated_runs` has no standing height to compare."""
     cfg = cfg or ChairFitConfig()
-    speed = np.zeros(clip.num_frames)
-    speed[1:] = np.linalg.norm(np.diff(clip.root_pos[:, :2], axis=0), axis=1) * clip.fps
+    speed = _pelvis_speed(clip)
     return (clip.root_pos[:, 2] < seat_height + above_seat) & (speed < cfg.seated_speed)
 
 

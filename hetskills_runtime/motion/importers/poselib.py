@@ -18,7 +18,6 @@ frames, as the DeepMimic importer does, so the ``amp_humanoid`` preset can orien
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 
 import numpy as np
@@ -51,14 +50,7 @@ def _array(data: dict, key: str, path: Path) -> np.ndarray:
 def read_skeleton_motion(path: str | Path) -> dict:
     """The file's dict, validated: rotation (T, J, 4) xyzw, root_translation (T, 3), names, parents, offsets, fps."""
     path = Path(path)
-    try:
-        data = restricted_pickle.load_npy_object(path)
-    except OSError as exc:
-        raise ClipError(f"{path}: cannot read ({exc})") from None
-    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError) as exc:
-        raise ClipError(f"{path}: not a readable poselib SkeletonMotion file ({exc})") from None
-    if not isinstance(data, dict):
-        raise ClipError(f"{path}: holds a {type(data).__name__}, not a dict ({_EXPECTED})")
+    data = restricted_pickle.read_dict(path, npy=True, kind="poselib SkeletonMotion file", not_dict=f"a dict ({_EXPECTED})")
     missing = [k for k in ("rotation", "root_translation", "skeleton_tree", "fps") if k not in data]
     if missing:
         raise ClipError(f"{path}: missing {', '.join(repr(k) for k in missing)} ({_EXPECTED})")

@@ -44,6 +44,26 @@ def loads(raw: bytes) -> object:
         return NumpyOnlyUnpickler(io.BytesIO(raw), encoding="latin1").load()
 
 
+UNREADABLE = (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError)
+"""What unpickling a damaged or foreign file raises (besides OSError)."""
+
+
+def read_dict(path: Path, *, npy: bool, kind: str, not_dict: str) -> dict:
+    """The dict a pickle (``npy``: a ``numpy.save`` file) holds, or a ClipError naming ``path``:
+    unreadable, not a readable ``kind``, or holding something else than ``not_dict`` says."""
+    from ..clip import ClipError
+
+    try:
+        data = load_npy_object(path) if npy else loads(path.read_bytes())
+    except OSError as exc:
+        raise ClipError(f"{path}: cannot read ({exc})") from None
+    except UNREADABLE as exc:
+        raise ClipError(f"{path}: not a readable {kind} ({exc})") from None
+    if not isinstance(data, dict):
+        raise ClipError(f"{path}: holds a {type(data).__name__}, not {not_dict}")
+    return data
+
+
 def load_npy_object(path: Path) -> object:
     """The object a ``numpy.save(path, obj)`` file holds (an object array of shape () -> obj).
 

@@ -12,7 +12,6 @@ other reference is refused with a :class:`ClipError`.
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 
 from ..clip import ClipError, MotionClip
@@ -23,20 +22,8 @@ SAMP_KEYS = ("pose_est_fullposes", "pose_est_trans", "mocap_framerate")
 _EXPECTED = "a SAMP file has pose_est_fullposes, pose_est_trans and mocap_framerate"
 
 
-def _unpickle(path: Path) -> object:
-    return restricted_pickle.loads(path.read_bytes())
-
-
 def _read_dict(path: Path) -> dict:
-    try:
-        data = _unpickle(path)
-    except OSError as exc:
-        raise ClipError(f"{path}: cannot read ({exc})") from None
-    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError) as exc:
-        raise ClipError(f"{path}: not a readable SAMP pickle ({exc})") from None
-    if not isinstance(data, dict):
-        raise ClipError(f"{path}: holds a {type(data).__name__}, not the dict of a SAMP file ({_EXPECTED})")
-    return data
+    return restricted_pickle.read_dict(path, npy=False, kind="SAMP pickle", not_dict=f"the dict of a SAMP file ({_EXPECTED})")
 
 
 def load_samp(path: str | Path, *, up: Up = "y") -> MotionClip:
