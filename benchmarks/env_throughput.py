@@ -1,6 +1,6 @@
 """Control steps per second of the tracking environment against two baselines, same run.
 
-  ours      TrackingTask.step: mujoco.rollout physics + observations + reward + resets
+  ours      BatchedEnv.step (tracking task): mujoco.rollout physics + observations + reward + resets
   physics   bare mujoco.rollout of the same model and substeps on all cores, no observation work
   usual     the usual way: gymnasium's SyncVectorEnv over one gymnasium MujocoEnv per humanoid
             (do_simulation, numpy observations and a five-term numpy reward per environment)
@@ -39,7 +39,8 @@ from mujoco import rollout
 from hetskills_runtime.motion.build import default_library_dir
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.sim.model import SimModel
-from hetskills_runtime.sim.tasks.tracking import TrackingConfig, TrackingTask
+from hetskills_runtime.env.batched import EnvConfig
+from skill_library.tracking.task import make_tracking_env
 
 
 WORKLOAD_STEPS = 30  # steps of the tracking task whose states and controls the baselines replay
@@ -58,9 +59,9 @@ def _timed(step, min_seconds: float, min_iters: int = 3) -> float:
 def make_ours(library: MotionLibrary, n: int):
     """The tracking task's step (PD targets: the next reference frame), and the work it does:
     (states before, controls) of some of its steps, which the baselines replay."""
-    task = TrackingTask(library, TrackingConfig(num_envs=n, seed=0))
+    task = make_tracking_env(library, EnvConfig(num_envs=n), seed=0)
     task.reset()
-    step = lambda: task.step(task.reference(1).hinge_pos)  # noqa: E731
+    step = lambda: task.step(task.task.reference(1).hinge_pos)  # noqa: E731
     for _ in range(5):
         step()
     work = []

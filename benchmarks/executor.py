@@ -25,7 +25,8 @@ from hetskills_runtime.program.compile import compile_program
 from hetskills_runtime.program.executor import ProgramExecutor
 from hetskills_runtime.program.loader import load_program
 from hetskills_runtime.program.models import Duration
-from skill_library.registry import available, export_tracking
+from hetskills_runtime.skills import available
+from skill_library.tracking.export import export_tracking
 from skill_library.tracking import TrackingEncoder, TrackingEncoderConfig
 
 
@@ -72,7 +73,7 @@ def main() -> None:
 
 def _swap_time(plan, root: Path | None) -> float:
     """Seconds to load the tracking encoder from its checkpoint and put it into the plan."""
-    from skill_library.registry import load_skill
+    from hetskills_runtime.skills import load_skill
 
     start = time.perf_counter()
     plan.encoders["tracking"], _ = load_skill("tracking", root, frozen=True)

@@ -1,11 +1,11 @@
 """Stage 1 training throughput (samples/s) against the bare environment, same run.
 
-  train     TrackingTrainer iterations: rollout (simulation + policy/critic inference) and the
+  train     TrackingStage iterations (the runner's loop): rollout (simulation + policy/critic inference) and the
             PPO update, on the default library's train split with the CPU config's networks and
             PPO settings (no behaviour-cloning warm start); samples/s over iterations 2..K (the
             first is excluded: warm-up)
   collect   the rollout part alone (samples/s of collect time)
-  env       TrackingTask.step with the reference hinge angles as PD targets, no networks
+  env       BatchedEnv.step (tracking task) with the reference hinge angles as PD targets, no networks
 
     python benchmarks/train_throughput.py [--sizes 16 64] [--iterations 3] [--threads T] [--update-threads U] [--library DIR]
 
@@ -32,20 +32,18 @@ import torch
 
 from hetskills_runtime.motion.build import default_library_dir
 from hetskills_runtime.motion.library import MotionLibrary
-from training.tracking_stage import TrackingTrainConfig, TrackingTrainer, load_train_config
+from training.stages.tracking import TrackingStage, load_train_config
 
 ROOT = Path(__file__).resolve().parents[1]
 CPU_CONFIG = ROOT / "training" / "configs" / "tracking_cpu.yaml"
 
 
-def bench_train(library: MotionLibrary, config: Path, n: int, iterations: int, threads: dict) -> tuple[dict, TrackingTrainer]:
+def bench_train(library: MotionLibrary, config: Path, n: int, iterations: int, threads: dict) -> tuple[dict, TrackingStage]:
     with tempfile.TemporaryDirectory(prefix="train_throughput_") as out:
         # no behaviour-cloning warm start: it runs once before PPO and is not part of an iteration
-        overrides = {"num_envs": n, "out": out, "checkpoint_minutes": 1e9, **threads}
-        if "warmstart_env_steps" in TrackingTrainConfig.__dataclass_fields__:
-            overrides["warmstart_env_steps"] = 0
+        overrides = {"env.num_envs": n, "runner.out": out, "runner.checkpoint_minutes": 1e9, "warmstart.env_steps": 0, **threads}
         cfg = load_train_config(config, overrides)
-        trainer = TrackingTrainer(cfg, library)
+        trainer = TrackingStage(cfg, library)
         marks: list[tuple[float, int, float]] = []  # (time, samples so far, collect seconds of the iteration)
 
         def log(stats: dict) -> None:
@@ -57,7 +55,7 @@ def bench_train(library: MotionLibrary, config: Path, n: int, iterations: int, t
     measured = marks[1:]
     per_iter = (t1 - t0) / len(measured)
     collect = sum(m[2] for m in measured) / len(measured)
-    samples_per_iter = cfg.ppo.steps_per_env * n
+    samples_per_iter = cfg.algorithm.steps_per_env * n
     row = {
         "train_samples_per_s": (s1 - s0) / (t1 - t0),
         "collect_samples_per_s": samples_per_iter / collect,
@@ -70,16 +68,16 @@ def bench_train(library: MotionLibrary, config: Path, n: int, iterations: int, t
     return row, trainer
 
 
-def bench_env(trainer: TrackingTrainer, seconds: float) -> float:
+def bench_env(trainer: TrackingStage, seconds: float) -> float:
     """Env-only steps/s on the trainer's own task (same environments and config)."""
-    task = trainer.task
-    task.reset()
-    task.step(task.reference(1).hinge_pos)  # warm-up
+    env = trainer.env
+    env.reset()
+    env.step(env.task.reference(1).hinge_pos)  # warm-up
     iters, start = 0, time.perf_counter()
     while iters < 3 or time.perf_counter() - start < seconds:
-        task.step(task.reference(1).hinge_pos)
+        env.step(env.task.reference(1).hinge_pos)
         iters += 1
-    return task.num_envs * iters / (time.perf_counter() - start)
+    return env.num_envs * iters / (time.perf_counter() - start)
 
 
 def main() -> None:
@@ -97,11 +95,11 @@ def main() -> None:
     if args.iterations < 2:
         parser.error("--iterations must be at least 2 (the first one is not timed)")
 
-    threads = {k: v for k, v in (("torch_threads", args.threads), ("update_threads", args.update_threads)) if v is not None}
+    threads = {k: v for k, v in (("runner.torch_threads", args.threads), ("runner.update_threads", args.update_threads)) if v is not None}
     start = time.perf_counter()
     cfg = load_train_config(args.config, threads)
-    library_dir = args.library or (Path(cfg.library) if cfg.library else default_library_dir())
-    library = MotionLibrary(library_dir, split=args.split, contact_window=cfg.reward.contact_window)
+    library_dir = args.library or (Path(cfg.data.library) if cfg.data.library else default_library_dir())
+    library = MotionLibrary(library_dir, split=args.split, contact_window=cfg.task.reward.contact_window)
     load_avg_start = os.getloadavg()
     rows = []
     header = f"{'N':>4} {'train':>9} {'collect':>9} {'env':>9} {'train/env':>10} {'iter s':>7} {'collect s':>10} {'update s':>9}"
@@ -110,7 +108,7 @@ def main() -> None:
     for n in args.sizes:
         row, trainer = bench_train(library, args.config, n, args.iterations, threads)
         env = bench_env(trainer, args.env_seconds)
-        trainer.task.close()
+        trainer.env.close()
         row = {"num_envs": n, **row, "env_steps_per_s": env, "train_over_env": row["train_samples_per_s"] / env}
         rows.append(row)
         print(
@@ -122,13 +120,13 @@ def main() -> None:
         "machine": f"{platform.machine()} {os.cpu_count()} cores, {platform.processor() or 'cpu'} ({platform.node()})",
         "python": platform.python_version(),
         "torch": torch.__version__,
-        "torch_threads": cfg.torch_threads,
-        "update_threads": cfg.update_threads or cfg.torch_threads,
+        "torch_threads": cfg.runner.torch_threads,
+        "update_threads": cfg.runner.update_threads or cfg.runner.torch_threads,
         "mujoco": mujoco.__version__,
         "device": "cpu",
         "config": str(args.config.relative_to(ROOT) if args.config.is_relative_to(ROOT) else args.config),
-        "networks": {"decoder": cfg.decoder.to_dict(), "encoder": cfg.encoder.to_dict(), "critic_hidden": cfg.critic_hidden},
-        "ppo": {"steps_per_env": cfg.ppo.steps_per_env, "epochs": cfg.ppo.epochs, "minibatches": cfg.ppo.minibatches},
+        "networks": {"decoder": cfg.model.decoder.to_dict(), "encoder": cfg.model.encoder.to_dict(), "critic_hidden": cfg.model.critic_hidden},
+        "ppo": {"steps_per_env": cfg.algorithm.steps_per_env, "epochs": cfg.algorithm.epochs, "minibatches": cfg.algorithm.minibatches},
         "library": str(library_dir),
         "split": args.split,
         "library_clips": len(library),

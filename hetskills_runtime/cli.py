@@ -307,7 +307,7 @@ def demo(
 ) -> None:
     """The main job on the embedded default: build the starter library, render a retargeted clip
     beside its source, and run programs/demo_tracking.yaml with the shipped skills (MCAP + MP4)."""
-    from skill_library.registry import available
+    from .skills import available
 
     data_build(source=None, library=library, workers=workers, only=None, keep_going=True, amass=None, samp=None, humanml3d=None, joint_map=None, up=None)
     out.mkdir(parents=True, exist_ok=True)

@@ -18,19 +18,27 @@ SkillsOption = typer.Option(None, "--skills", help="skill folder with shared_dec
 CheckpointOption = typer.Option(None, "--checkpoint", help="trainer checkpoint.pt (or its run folder) instead of --skills")
 
 
+def _tracking_skill():
+    """The registered tracking skill (the runtime reaches its evaluation through the registry)."""
+    from .skills import get
+
+    try:
+        return get("tracking")
+    except KeyError as exc:
+        fail(str(exc.args[0]))
+
+
 def _tracking_policy(skills: Optional[Path], checkpoint: Optional[Path]):
     """The tracking policy from --checkpoint or --skills; one-line errors (exit 2) otherwise."""
-    from skill_library.checkpoints import CheckpointError
-    from training.eval_tracking import policy_from_checkpoint, policy_from_skills
+    from .skills import CheckpointError, checkpoint_root
 
+    tracking = _tracking_skill()
     if skills is not None and checkpoint is not None:
         fail("pass either --skills or --checkpoint, not both")
     try:
         if checkpoint is not None:
-            return policy_from_checkpoint(checkpoint), str(checkpoint)
-        policy = policy_from_skills(skills)
-        from skill_library.registry import checkpoint_root
-
+            return tracking.policy_from_checkpoint(checkpoint), str(checkpoint)
+        policy = tracking.policy_from_skills(skills)
         return policy, str(skills or checkpoint_root())
     except (FileNotFoundError, ValueError, CheckpointError) as exc:
         fail(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
@@ -59,7 +67,9 @@ def eval_tracking(
     import json
 
     from .motion.library import MotionLibrary
-    from training.eval_tracking import GROUP_KEYS, evaluate_tracking
+
+    evaluation = _tracking_skill().evaluation()
+    GROUP_KEYS = evaluation.GROUP_KEYS
 
     if split is not None and split not in ("train", "test"):
         fail(f"--split must be train or test, got '{split}'")
@@ -107,7 +117,7 @@ def eval_tracking(
     with Progress(*columns, console=console, transient=True) as bar:
         task = bar.add_task("clips", total=len(lib))
         try:
-            result = evaluate_tracking(policy, lib, steps=steps, num_envs=num_envs, split=split, action_noise=action_noise, seed=seed,
+            result = evaluation.evaluate_tracking(policy, lib, steps=steps, num_envs=num_envs, split=split, action_noise=action_noise, seed=seed,
                                        progress=lambda done, total: bar.update(task, completed=done))
         except ValueError as exc:
             fail(str(exc))
@@ -124,7 +134,7 @@ def eval_tracking(
         import datetime
         import platform
 
-        from skill_library.checkpoints import record_metrics
+        from .skills.checkpoints import record_metrics
 
         summary = {k: v for k, v in result.to_dict().items() if k not in ("clips", "extra")}
         ok = sum(c.success for c in result.clips)
@@ -147,7 +157,8 @@ def track(
     """Physics tracking of one clip from its first frame (deterministic, 2-step), rendered with the
     reference as a translucent ghost."""
     from .motion.library import MotionLibrary
-    from training.eval_tracking import track_clip
+
+    track_clip = _tracking_skill().evaluation().track_clip
 
     policy, _ = _tracking_policy(skills, checkpoint)
     try:

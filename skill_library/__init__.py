@@ -1,1 +1,16 @@
-"""Skill encoders (one module per family), the skill registry and shipped checkpoints."""
+"""The skills: one folder each, registered with the runtime by :func:`register_skills`.
+
+The runtime calls :func:`register_skills` through this package's ``hetskills.skills`` entry
+point (``pyproject.toml``); adding a skill is its folder plus one line here.
+"""
+
+from pathlib import Path
+
+SHIPPED_CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
+
+
+def register_skills(register, add_shipped_dir) -> None:
+    from .tracking import TrackingSkill
+
+    register(TrackingSkill())
+    add_shipped_dir(SHIPPED_CHECKPOINTS)

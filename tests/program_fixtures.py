@@ -8,7 +8,7 @@ from hetskills_runtime.decoder import DecoderConfig, SharedDecoder
 from hetskills_runtime.motion.clip import MotionClip
 from hetskills_runtime.motion.library import ClipEntry, Manifest
 from hetskills_runtime.sim.model import SimModel
-from skill_library.registry import export_tracking
+from skill_library.tracking.export import export_tracking
 from skill_library.tracking import TrackingEncoder, TrackingEncoderConfig
 
 

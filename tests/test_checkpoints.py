@@ -4,18 +4,11 @@ import pytest
 import torch
 
 from hetskills_runtime.decoder import DecoderConfig, SharedDecoder
-from skill_library.checkpoints import CheckpointError, MissingCheckpointError, load_module, save_module
-from skill_library.registry import (
-    SKILLS,
-    available,
-    check_compatible,
-    checkpoint_root,
-    export_tracking,
-    load_decoder,
-    load_skill,
-    shipped_dir,
-)
+from hetskills_runtime.skills.checkpoints import CheckpointError, MissingCheckpointError, load_module, save_module
+from hetskills_runtime.skills import available, check_compatible, checkpoint_root, load_decoder, load_skill, skills
+from hetskills_runtime.skills.registry import shipped_dir
 from skill_library.tracking import TrackingEncoder, TrackingEncoderConfig
+from skill_library.tracking.export import export_tracking
 
 N = 5
 
@@ -50,7 +43,8 @@ def test_round_trip_outputs_identical(exported):
     enc2, eman = load_skill("tracking", root)
     proprio, goal, prev = inputs()
     with torch.no_grad():
-        z1, z2 = encoder(proprio, goal, prev), enc2(proprio, goal, prev)
+        obs = {"proprioception": proprio, "goal": goal, "history": prev}
+        z1, z2 = encoder(obs), enc2(obs)
         for p in z1:
             assert torch.equal(z1[p], z2[p])
         assert torch.equal(decoder(proprio, z1), dec2(proprio, z2))
@@ -127,7 +121,7 @@ def test_unknown_and_missing(tmp_path, monkeypatch):
         load_skill("tracking", tmp_path)
     with pytest.raises(MissingCheckpointError):
         load_decoder(tmp_path)
-    assert "tracking" in SKILLS and set(SKILLS) == {"tracking"}
+    assert set(skills()) == {"tracking"}  # found through the skill_library entry point
     monkeypatch.setenv("HETSKILLS_SKILLS", str(tmp_path))
     assert checkpoint_root() == tmp_path
     monkeypatch.delenv("HETSKILLS_SKILLS")
@@ -154,7 +148,7 @@ def test_strict_keys(tmp_path):
 
 
 def test_recorded_metrics_leave_the_weights_loadable(exported):
-    from skill_library.checkpoints import read_manifest, record_metrics
+    from hetskills_runtime.skills.checkpoints import read_manifest, record_metrics
 
     root, encoder, _ = exported
     before = (root / "tracking.safetensors").read_bytes()

@@ -5,8 +5,8 @@ import pytest
 import torch
 from torch import nn
 
-from training.distill import Distill, DistillConfig, action_loss
-from training.regularisers import LatentMagnitude
+from training.algorithms.distill import Distill, DistillConfig, action_loss
+from training.algorithms.regularisers import LatentMagnitude
 
 OBS, ACT, PARTS, LAT, ENVS = 4, 3, 2, 2, 3
 

@@ -16,8 +16,10 @@ from hetskills_runtime.motion.clip import MotionClip
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.sim.model import SimModel
 from skill_library.tracking import TrackingEncoder
-from training.eval_tracking import POLICY_BATCH, _act, evaluate_tracking
-from training.tracking_stage import TrackingPolicy
+from hetskills_runtime.env.observation import split_flat
+from hetskills_runtime.sim.observations import GOAL_FRAME_DIM, PROPRIO_DIM
+from skill_library.tracking.eval import POLICY_BATCH, _act, evaluate_tracking
+from skill_library.tracking.policy import TrackingPolicy
 
 FPS = 30.0
 
@@ -52,13 +54,15 @@ def policy():
 
 @pytest.mark.parametrize("steps", [1, 2])
 def test_policy_rows_do_not_depend_on_the_batch(policy, steps):
-    obs = torch.randn(2 * POLICY_BATCH + 3, policy.encoder.config.input_dim, generator=torch.Generator().manual_seed(0))
+    flat = torch.randn(2 * POLICY_BATCH + 3, policy.encoder.config.input_dim, generator=torch.Generator().manual_seed(0))
+    obs = split_flat(flat, {"proprioception": PROPRIO_DIM, "goal": 2 * GOAL_FRAME_DIM, "history": NUM_DOFS})
     with torch.no_grad():
         full = _act(policy, obs, steps)
-        assert full.shape == (len(obs), NUM_DOFS)
+        assert full.shape == (len(flat), NUM_DOFS)
         for rows in (slice(0, 1), slice(5, 8), slice(POLICY_BATCH - 2, POLICY_BATCH + 5)):
-            assert torch.equal(_act(policy, obs[rows], steps), full[rows])
-        assert torch.equal(_act(policy, obs.flip(0), steps), full.flip(0))  # a row's place in the batch does not matter either
+            assert torch.equal(_act(policy, obs.rows(rows), steps), full[rows])
+        flipped = obs.rows(torch.arange(len(flat) - 1, -1, -1))
+        assert torch.equal(_act(policy, flipped, steps), full.flip(0))  # a row's place in the batch does not matter either
 
 
 def test_per_clip_results_are_identical_for_1_3_and_8_envs(policy, library):

@@ -13,8 +13,8 @@ from hetskills_runtime.motion.clip import MotionClip
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.sim.model import SimConfig, SimModel
 from skill_library.tracking import TrackingEncoder, TrackingEncoderConfig
-from training.eval_tracking import ClipResult, TrackingEval, evaluate_tracking, track_clip
-from training.tracking_stage import TrackingPolicy
+from skill_library.tracking.eval import ClipResult, TrackingEval, evaluate_tracking, track_clip
+from skill_library.tracking.policy import TrackingPolicy
 
 FPS = 30.0
 
@@ -144,7 +144,7 @@ def library_folder(tmp_path_factory):
     """A two-clip library folder (one train, one test clip) and a trainer checkpoint next to it."""
     from hetskills_runtime.motion.library import ClipEntry, Manifest
     from trainer_fixtures import TINY
-    from training.tracking_stage import TrackingTrainer, load_train_config
+    from training.stages.tracking import TrackingStage, load_train_config
 
     folder = tmp_path_factory.mktemp("lib")
     (folder / "clips").mkdir()
@@ -155,8 +155,8 @@ def library_folder(tmp_path_factory):
         entries.append(ClipEntry(id=name, file=f"clips/{name}.npz", source="test", dataset="test", duration=c.duration,
                                  num_frames=c.num_frames, fps=FPS, split=split))
     Manifest(clips=entries).write(folder)
-    trainer = TrackingTrainer(load_train_config(None, {**TINY, "out": str(folder / "run"), "library": str(folder), "split": "train"}))
-    trainer.save()
+    trainer = TrackingStage(load_train_config(None, {**TINY, "runner.out": str(folder / "run"), "data.library": str(folder), "data.split": "train"}))
+    trainer.runner.save()
     return folder
 
 

@@ -98,25 +98,27 @@ def test_compile_refuses_a_skill_trained_against_another_decoder(setup, tmp_path
 
 
 def test_blend_in_applies_to_a_unit_that_starts_from_the_previous_state(setup):
-    import torch
+    from hetskills_runtime.skills import UnitContext, get
 
     root, skills = setup
     plan = compile_program(load_program(root / "p.yaml"), skills_root=skills, library_dir=root / "lib")
     ex = ProgramExecutor(plan, episodes=2, max_unit_seconds=0.1)
     first, second = plan.program.units
-    rows = torch.tensor([0, 1])
-    clip = ex.library.state([0, 0], [0.2, 0.2])
+    tracking = get("tracking")
+    state = ex.sim.readout()
 
     def blending(unit, seconds):
         return unit.model_copy(update={"condition": unit.condition.model_copy(update={"blend_in": seconds})})
 
-    ex.time = 1.0
-    assert ex._transition(second, ex.sim.readout(), rows, clip) is None  # blend_in defaults to 0
-    assert ex._transition(blending(first, 0.3), ex.sim.readout(), rows, clip) is None  # a spawn starts on its clip
-    blend = ex._transition(blending(second, 0.3), ex.sim.readout(), rows, clip)
+    def transition(unit, program_time):
+        context = UnitContext(state, ex.library, plan.program.scene, unit.initialization.starts_from_previous, program_time, ex.dt)
+        return tracking.begin(unit, context).transition
+
+    assert transition(second, 1.0) is None  # blend_in defaults to 0
+    assert transition(blending(first, 0.3), 1.0) is None  # a spawn starts on its clip
+    blend = transition(blending(second, 0.3), 1.0)
     assert blend is not None and blend.seconds == 0.3
-    ex.time = 0.0
-    assert ex._transition(blending(second, 0.3), ex.sim.readout(), rows, clip) is None  # no previous unit yet
+    assert transition(blending(second, 0.3), 0.0) is None  # no previous unit yet
 
 
 def test_losing_the_reference_is_told_apart_from_a_fall(setup, tmp_path):

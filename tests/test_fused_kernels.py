@@ -11,11 +11,12 @@ import torch
 
 from hetskills_runtime.character import rotations as R
 from hetskills_runtime.character.kinematics import hinges_to_local_rot
-from hetskills_runtime.character.skeleton import smpl_skeleton
+from hetskills_runtime.character.skeleton import body_index, smpl_skeleton
 from hetskills_runtime.motion.clip import MotionClip
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.motion import library as library_module
 from hetskills_runtime.sim import fused_kernels
+from skill_library.tracking import fused_reward
 from hetskills_runtime.sim.body_kinematics import body_state, body_state_torch
 from hetskills_runtime.sim.observations import goal_features, proprioception, tracking_features
 
@@ -105,30 +106,67 @@ def test_readout_matches_the_torch_path():
     sim.close()
 
 
-def test_tracking_reward_matches_the_reward_functions():
-    from hetskills_runtime.sim.tasks import tracking as tracking_module
-    from hetskills_runtime.sim.tasks.tracking_rewards import TERM_NAMES, TrackingRewardConfig, tracking_reward
-
-    g = torch.Generator().manual_seed(8)
-    n = 11
+def _reward_batch(n: int = 11, seed: int = 8):
+    """A random readout and reference with errors in the exponentials' useful range, contacts, and
+    joint power from 0 to 1e5 W (beyond the energy clip in the upper rows)."""
+    g = torch.Generator().manual_seed(seed)
     sim, ref = _random_state(n, g), _random_state(n, g)
-    ref.body_pos = sim.body_pos + 0.1 * torch.randn(n, 24, 3, generator=g)  # errors in the exponentials' useful range
+    ref.body_pos = sim.body_pos + 0.1 * torch.randn(n, 24, 3, generator=g)
     sim.in_contact = torch.rand(n, 24, generator=g) < 0.3
-    sim.joint_power = torch.linspace(0.0, 1e5, n)  # the upper half beyond the energy clip
+    sim.joint_power = torch.linspace(0.0, 1e5, n)
     ref.contacts_smooth = torch.rand(n, 2, generator=g)
     action, prev = torch.randn(n, 69, generator=g), torch.randn(n, 69, generator=g)
-    feet = tracking_module._FEET
-    cfg = TrackingRewardConfig()
-    terms, worst, mean = fused_kernels.tracking_reward(cfg, sim, ref, feet, action, prev)
+    feet = np.array([[body_index(f"{s}_Ankle"), body_index(f"{s}_Toe")] for s in ("L", "R")])  # (foot, body), as the task's
     sim_feet = torch.stack([sim.in_contact[:, torch.from_numpy(f)].any(-1) for f in feet], -1)
+    return sim, ref, feet, sim_feet, action, prev
+
+
+# Every weight and coefficient changed from its default, and the energy clip moved (still active for some rows).
+_CUSTOM_REWARD = dict(
+    scales={"gp": 0.6, "gr": 0.25, "jv": 0.15, "jav": 0.05, "rh": 0.3, "contact": -0.2, "smooth": -0.03, "energy": -2e-5},
+    coefficients={"gp": 80.0, "gr": 4.0, "jv": 0.7, "jav": 0.2, "rh": 120.0},
+    energy_floor=-0.4,
+)
+_REWARD_CONFIGS = pytest.mark.parametrize("config", [{}, _CUSTOM_REWARD], ids=["default", "custom"])
+
+
+@_REWARD_CONFIGS
+def test_tracking_reward_matches_the_reward_functions(config):
+    from skill_library.tracking.rewards import TERM_NAMES, TrackingRewardConfig, tracking_reward
+
+    sim, ref, feet, sim_feet, action, prev = _reward_batch()
+    cfg = TrackingRewardConfig(**config)
+    terms, worst, mean = fused_reward.tracking_reward(cfg, sim, ref, feet, action, prev)
     total, expected = tracking_reward(cfg, sim, ref, sim_feet, ref.contacts_smooth, action, prev)
+    assert terms.shape == (len(TERM_NAMES), 11) and tuple(expected) == TERM_NAMES
     for k, name in enumerate(TERM_NAMES):
-        torch.testing.assert_close(terms[k], expected[name], atol=1e-5, rtol=1e-5, msg=name)
-    torch.testing.assert_close(terms.sum(0), total, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(terms[k], expected[name], atol=1e-6, rtol=1e-5, msg=name)
+    torch.testing.assert_close(terms.sum(0), total, atol=1e-6, rtol=1e-5)
     assert (terms[7] == cfg.energy_floor).any() and (terms[7] > cfg.energy_floor).any()
     error = (sim.body_pos - ref.body_pos).norm(dim=-1)
     torch.testing.assert_close(worst, error.max(-1).values, atol=1e-6, rtol=0)
     torch.testing.assert_close(mean, error.mean(-1), atol=1e-6, rtol=0)
+
+
+@_REWARD_CONFIGS
+def test_tracking_reward_term_by_term(config):
+    """With every other scale 0, the fused total is the specification's term, and only the row of
+    that term's place in TERM_NAMES is non-zero (the stacked order is TERM_NAMES)."""
+    from skill_library.tracking.rewards import TERM_NAMES, TrackingRewardConfig, tracking_reward
+
+    sim, ref, feet, sim_feet, action, prev = _reward_batch()
+    full = TrackingRewardConfig(**config)
+    _, expected = tracking_reward(full, sim, ref, sim_feet, ref.contacts_smooth, action, prev)
+    for k, name in enumerate(TERM_NAMES):
+        only = {other: (full.scales[name] if other == name else 0.0) for other in TERM_NAMES}
+        cfg = TrackingRewardConfig(**{**config, "scales": only})
+        terms, _, _ = fused_reward.tracking_reward(cfg, sim, ref, feet, action, prev)
+        torch.testing.assert_close(terms.sum(0), expected[name], atol=1e-6, rtol=1e-5, msg=name)
+        assert terms[k].any(), name
+        assert not torch.cat([terms[:k], terms[k + 1:]]).any(), name
+        total, alone = tracking_reward(cfg, sim, ref, sim_feet, ref.contacts_smooth, action, prev)
+        assert torch.equal(total, alone[name]), name  # the specification's other terms vanish too
+    assert (expected["energy"] == full.energy_floor).any() and (expected["energy"] > full.energy_floor).any()
 
 
 def test_numpy_frame_lookup_equals_the_torch_one():

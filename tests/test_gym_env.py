@@ -12,9 +12,10 @@ from trainer_fixtures import still_library
 
 from hetskills_runtime.motion.clip import MotionClip
 from hetskills_runtime.motion.library import MotionLibrary
-from hetskills_runtime.sim.gym_env import TrackingVectorEnv
+from hetskills_runtime.env.batched import EnvConfig
+from hetskills_runtime.env.gym_env import SkillVectorEnv
 from hetskills_runtime.sim.model import SimModel
-from hetskills_runtime.sim.tasks.tracking import TrackingConfig
+from skill_library.tracking.task import make_tracking_env
 
 N = 3
 
@@ -42,13 +43,13 @@ def _zeros() -> np.ndarray:
 
 
 def test_autoreset_mode_defaults_to_next_step(library):
-    env = TrackingVectorEnv(library, TrackingConfig(num_envs=N))
-    same = TrackingVectorEnv(library, TrackingConfig(num_envs=N), autoreset_mode="SameStep")
+    env = SkillVectorEnv(make_tracking_env(library, EnvConfig(num_envs=N)))
+    same = SkillVectorEnv(make_tracking_env(library, EnvConfig(num_envs=N)), autoreset_mode="SameStep")
     assert env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP is env.autoreset_mode
     assert same.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
-    assert TrackingVectorEnv.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP  # the class is untouched
+    assert SkillVectorEnv.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP  # the class is untouched
     with pytest.raises(ValueError, match="NEXT_STEP or SAME_STEP"):
-        TrackingVectorEnv(library, TrackingConfig(num_envs=N), autoreset_mode=AutoresetMode.DISABLED)
+        SkillVectorEnv(make_tracking_env(library, EnvConfig(num_envs=N)), autoreset_mode=AutoresetMode.DISABLED)
     env.close()
     same.close()
 
@@ -57,8 +58,8 @@ def test_next_step_ends_then_resets_like_same_step(library):
     """Same seed, same actions: NEXT_STEP's ending step gives SAME_STEP's final observation,
     its next step SAME_STEP's first observation of the new episode (reward 0, no flags),
     whatever the actions of the restarting environments."""
-    nxt = TrackingVectorEnv(library, TrackingConfig(num_envs=N))
-    same = TrackingVectorEnv(library, TrackingConfig(num_envs=N), autoreset_mode=AutoresetMode.SAME_STEP)
+    nxt = SkillVectorEnv(make_tracking_env(library, EnvConfig(num_envs=N)))
+    same = SkillVectorEnv(make_tracking_env(library, EnvConfig(num_envs=N)), autoreset_mode=AutoresetMode.SAME_STEP)
     np.testing.assert_array_equal(nxt.reset(seed=3)[0], same.reset(seed=3)[0])
     for _ in range(60):
         obs, reward, terminated, truncated, info = nxt.step(_zeros())
@@ -73,7 +74,7 @@ def test_next_step_ends_then_resets_like_same_step(library):
     assert done.any() and "final_obs" not in info
     np.testing.assert_allclose(obs[done], s_info["final_obs"][done], atol=1e-5)
     np.testing.assert_allclose(obs[~done], s_obs[~done], atol=1e-5)
-    new_clips = same.task.clip.numpy().copy()
+    new_clips = same.env.episode["clip"].numpy().copy()
 
     actions = _zeros()
     actions[done] = np.nan  # ignored: these environments only restart
@@ -94,7 +95,7 @@ def test_next_step_ends_then_resets_like_same_step(library):
 def test_gymnasium_vector_wrappers_accept_it(library):
     """CleanRL's wrapper stack; RecordEpisodeStatistics counts exactly the steps of each
     episode (the reset steps belong to none)."""
-    env = TrackingVectorEnv(library, TrackingConfig(num_envs=N))
+    env = SkillVectorEnv(make_tracking_env(library, EnvConfig(num_envs=N)))
     wrapped = gym.wrappers.vector.ClipAction(env)
     wrapped = gym.wrappers.vector.NormalizeObservation(wrapped)
     wrapped = gym.wrappers.vector.NormalizeReward(wrapped, gamma=0.99)
@@ -104,7 +105,7 @@ def test_gymnasium_vector_wrappers_accept_it(library):
     for step in range(40):
         obs, reward, terminated, truncated, info = wrapped.step(np.full((N, 69), 1e3 if step == 0 else 0, np.float32))
         if step == 0:
-            assert env.task.prev_action.max() <= env.single_action_space.high.max()  # clipped
+            assert env.env.prev_action.max() <= env.single_action_space.high.max()  # clipped
         assert np.isfinite(obs).all() and np.isfinite(reward).all()
         lengths = np.where(resetting, 0, lengths + 1)
         resetting = terminated | truncated
@@ -137,7 +138,7 @@ class _Agent(nn.Module):
 
 def _cleanrl_envs(num_envs: int) -> gym.vector.VectorEnv:
     """ppo_continuous_action.py's wrappers, on the vector env instead of per environment."""
-    envs = TrackingVectorEnv(still_library(7), TrackingConfig(num_envs=num_envs))
+    envs = SkillVectorEnv(make_tracking_env(still_library(7), EnvConfig(num_envs=num_envs)))
     envs = gym.wrappers.vector.RecordEpisodeStatistics(envs)
     envs = gym.wrappers.vector.ClipAction(envs)
     envs = gym.wrappers.vector.NormalizeObservation(envs)
@@ -213,14 +214,16 @@ def test_cleanrl_ppo_loop_runs():
 
 def test_discarded_episode_ends_leave_the_clip_sampler_alone(library):
     """A restarting environment whose discarded step ended: only the other ends update failure rates."""
-    env = TrackingVectorEnv(library, TrackingConfig(num_envs=N))
-    sampler = env.task.sampler
-    before = sampler.state_dict()
+    env = SkillVectorEnv(make_tracking_env(library, EnvConfig(num_envs=N)))
+    env.reset(seed=0)
+    sampler = env.env.task.sampler
+    before = env.env.task.state_dict()
     info = {"done_ids": torch.tensor([0, 2]), "clip": torch.tensor([1, 0, 1])}
     terminated = torch.tensor([True, False, True])
     sampler.update(info["clip"][info["done_ids"]], terminated[info["done_ids"]])
-    env._undo_sampler_updates(before, info, terminated, torch.tensor([2]))
-    expected = before["failure_rate"].clone()
+    env._undo_task_updates(before, info, terminated, torch.tensor([2]))
+    sampler = env.env.task.sampler
+    expected = before["sampler"]["failure_rate"].clone()
     expected[1] = sampler.decay * expected[1] + (1 - sampler.decay)  # env 0's failed clip 1, once
     torch.testing.assert_close(sampler.failure_rate, expected)
     env.close()

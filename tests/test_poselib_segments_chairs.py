@@ -15,7 +15,8 @@ from hetskills_runtime.motion.importers.poselib import poselib_source, read_skel
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.motion.presets import detect_preset
 from hetskills_runtime.motion.sources import SAMP_UNIHSI
-from hetskills_runtime.sim.tasks.tracking import TrackingConfig, TrackingTask
+from hetskills_runtime.env.batched import EnvConfig
+from skill_library.tracking.task import make_tracking_env
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 AMP_NAMES = ["pelvis", "torso", "head", "right_upper_arm", "right_lower_arm", "right_hand", "left_upper_arm", "left_lower_arm",
@@ -152,22 +153,22 @@ def test_tracking_world_moves_each_envs_chairs_to_its_clip():
     pos[:, 2] = 0.95
     library = MotionLibrary.from_clips([MotionClip(30.0, pos, rot, "stand"), MotionClip(30.0, pos, rot, "sit")])
     library.entries[1].scene = [{"kind": "chair", "name": "chair", "position": [1.0, 2.0, 0.0], "yaw": 0.5, "seat_height": 0.4}]
-    task = TrackingTask(library, TrackingConfig(num_envs=3))
-    assert task.furniture.names == ["clip_chair0"]
-    task.reset(clip_ids=torch.tensor([0, 1, 1]), times=torch.zeros(3))
-    task.step(task.reference(1).hinge_pos)
-    m = task.model.mj
-    k = task.model.mocap_index("clip_chair0")
-    mocap = task.sim.controls[:, -1, m.nu + 3 * k : m.nu + 3 * k + 3]
+    env = make_tracking_env(library, EnvConfig(num_envs=3))
+    assert env.task.furniture.names == ["clip_chair0"]
+    env.reset(None, {"clip": torch.tensor([0, 1, 1]), "time": torch.zeros(3)})
+    env.step(env.task.reference(1).hinge_pos)
+    m = env.model.mj
+    k = env.model.mocap_index("clip_chair0")
+    mocap = env.sim.controls[:, -1, m.nu + 3 * k : m.nu + 3 * k + 3]
     assert mocap[0, 2] < -10  # no chair in this clip: parked under the floor
     np.testing.assert_allclose(mocap[1], [1.0, 2.0, 0.4 - 0.45], atol=1e-6)
     np.testing.assert_allclose(mocap[2], mocap[1])
-    task.close()
+    env.close()
 
 
 def test_seated_share_counts_reference_seated_frames_with_the_pelvis_on_the_seat():
     from hetskills_runtime.motion.scene_fit import seated_on
-    from training.eval_tracking import _seated_result
+    from skill_library.tracking.eval import _seated_result
 
     frames = 11
     rot = np.zeros((frames, 24, 4), np.float32)
@@ -207,11 +208,11 @@ def test_couch_is_fitted_under_a_lying_body_and_placed_with_its_top_at_the_fitte
     assert 0.2 < couch["position"][0] < 0.7 and abs(couch["position"][1]) < 0.05
     library = MotionLibrary.from_clips([clip])
     library.entries[0].scene = [couch]
-    task = TrackingTask(library, TrackingConfig(num_envs=1))
-    assert task.furniture.names == ["clip_couch0"]
-    task.reset(clip_ids=torch.tensor([0]), times=torch.zeros(1))
-    task.step(task.reference(1).hinge_pos)
-    m = task.model.mj
-    k = task.model.mocap_index("clip_couch0")
-    np.testing.assert_allclose(task.sim.controls[0, -1, m.nu + 3 * k + 2], couch["size"][2] - 1.0, atol=1e-6)
-    task.close()
+    env = make_tracking_env(library, EnvConfig(num_envs=1))
+    assert env.task.furniture.names == ["clip_couch0"]
+    env.reset(None, {"clip": torch.tensor([0]), "time": torch.zeros(1)})
+    env.step(env.task.reference(1).hinge_pos)
+    m = env.model.mj
+    k = env.model.mocap_index("clip_couch0")
+    np.testing.assert_allclose(env.sim.controls[0, -1, m.nu + 3 * k + 2], couch["size"][2] - 1.0, atol=1e-6)
+    env.close()

@@ -9,8 +9,8 @@ import pytest
 import torch
 from torch import nn
 
-from training.ppo import PPOConfig, RolloutStorage, clipped_surrogate_loss, gaussian_log_prob, ppo_update, value_loss
-from training.regularisers import LatentBound, LatentSmooth
+from training.algorithms.ppo import PPOConfig, RolloutStorage, clipped_surrogate_loss, gaussian_log_prob, ppo_update, value_loss
+from training.algorithms.regularisers import LatentBound, LatentSmooth
 
 
 def test_clipped_surrogate_with_known_ratios():

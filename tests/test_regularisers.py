@@ -3,8 +3,8 @@
 import pytest
 import torch
 
-from training.ppo import PPOConfig
-from training.regularisers import LatentAR, LatentBatch, LatentBound, LatentMagnitude, LatentSmooth, add_regularisers, latent_regularisers
+from training.algorithms.ppo import PPOConfig
+from training.algorithms.regularisers import LatentAR, LatentBatch, LatentBound, LatentMagnitude, LatentSmooth, add_regularisers, latent_regularisers
 
 # Two samples, two parts, two latent dimensions.
 Z = torch.tensor([[[3.0, 4.0], [0.0, 1.0]], [[1.0, 0.0], [0.05, -0.3]]])

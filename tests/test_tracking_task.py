@@ -1,4 +1,4 @@
-"""The tracking task and its gymnasium VectorEnv, on small synthetic clips."""
+"""The tracking task in the batched env, and the env's gymnasium VectorEnv, on small synthetic clips."""
 
 import numpy as np
 import pytest
@@ -7,10 +7,19 @@ from gymnasium.vector import AutoresetMode
 
 from hetskills_runtime.motion.clip import MotionClip
 from hetskills_runtime.motion.library import MotionLibrary
-from hetskills_runtime.sim.gym_env import TrackingVectorEnv
+from hetskills_runtime.env.batched import EnvConfig
+from hetskills_runtime.env.gym_env import SkillVectorEnv
+from hetskills_runtime.env.sampling import FailureRateSampler
 from hetskills_runtime.sim.model import SimModel
-from hetskills_runtime.sim.tasks.sampling import FailureRateSampler
-from hetskills_runtime.sim.tasks.tracking import TrackingConfig, TrackingTask, tracking_error_parts
+from skill_library.tracking.task import TrackingTaskConfig, make_tracking_env, tracking_error_parts
+
+
+def tracking_env(library, num_envs, **task):
+    return make_tracking_env(library, EnvConfig(num_envs=num_envs), TrackingTaskConfig(**task))
+
+
+def start(env, clips, times):
+    return env.reset(None, {"clip": torch.tensor(clips), "time": torch.tensor(times, dtype=torch.float64)})
 
 
 def standing_clip(name="stand", seconds=1.5, fps=30.0, speed=0.0):
@@ -29,20 +38,21 @@ def library():
 
 
 def test_reset_puts_the_humanoid_on_its_reference(library):
-    task = TrackingTask(library, TrackingConfig(num_envs=2, init_height_offset=0.0))
-    obs = task.reset(clip_ids=torch.tensor([0, 1]), times=torch.tensor([0.5, 0.2]))
-    assert obs.flat().shape == (2, task.obs_dim) == (2, 289 + 2 * 576 + 69)
-    ref = task.reference()
-    assert (task.readout.body_pos - ref.body_pos).abs().max() < 1e-4
-    task.close()
+    env = tracking_env(library, 2, init_height_offset=0.0)
+    obs = start(env, [0, 1], [0.5, 0.2])
+    assert obs.sizes() == env.observation_sizes == {"proprioception": 289, "goal": 2 * 576, "history": 69}
+    assert obs.flat().shape == (2, 289 + 2 * 576 + 69)
+    ref = env.task.reference()
+    assert (env.readout.body_pos - ref.body_pos).abs().max() < 1e-4
+    env.close()
 
 
 def test_following_a_standing_reference_earns_near_full_reward(library):
-    task = TrackingTask(library, TrackingConfig(num_envs=2))
-    task.reset(clip_ids=torch.tensor([0, 0]), times=torch.tensor([0.0, 0.0]))
+    env = tracking_env(library, 2)
+    start(env, [0, 0], [0.0, 0.0])
     rewards = []
     for _ in range(20):
-        _, reward, terminated, truncated, info = task.step(task.reference(1).hinge_pos)
+        _, reward, terminated, truncated, info = env.step(env.task.reference(1).hinge_pos)
         assert not terminated.any() and not truncated.any()
         rewards.append(reward)
     assert torch.stack(rewards).mean() > 1.0  # of 1.2 at most
@@ -50,23 +60,23 @@ def test_following_a_standing_reference_earns_near_full_reward(library):
 
 
 def test_straying_terminates_and_resets_in_the_same_step(library):
-    task = TrackingTask(library, TrackingConfig(num_envs=2, rsi_probability=0.0))
-    task.reset(clip_ids=torch.tensor([1, 0]), times=torch.tensor([0.0, 0.0]))
+    env = tracking_env(library, 2, rsi_probability=0.0)
+    start(env, [1, 0], [0.0, 0.0])
     # The humanoid stands still while the "glide" reference moves away at 2 m/s: > 0.5 m in ~8 steps.
     for step in range(15):
-        obs, reward, terminated, truncated, info = task.step(torch.zeros(2, 69))
+        obs, reward, terminated, truncated, info = env.step(torch.zeros(2, 69))
         if terminated[0]:
             break
     assert terminated[0] and not terminated[1] and 6 <= step <= 10
     assert "final_observation" in info and info["done_ids"].tolist() == [0]
-    assert task.elapsed[0] == 0.0 and task.time[0] == 0.0  # restarted (no RSI) in the same call
+    assert env.elapsed[0] == 0.0 and env.time[0] == 0.0  # restarted (no RSI) in the same call
 
 
 def test_clip_end_truncates(library):
-    task = TrackingTask(library, TrackingConfig(num_envs=1))
-    task.reset(clip_ids=torch.tensor([0]), times=torch.tensor([1.45]))
-    _, _, terminated, truncated, _ = task.step(task.reference(1).hinge_pos)
-    _, _, terminated, truncated, _ = task.step(task.reference(1).hinge_pos)
+    env = tracking_env(library, 1)
+    start(env, [0], [1.45])
+    _, _, terminated, truncated, _ = env.step(env.task.reference(1).hinge_pos)
+    _, _, terminated, truncated, _ = env.step(env.task.reference(1).hinge_pos)
     assert truncated.item() and not terminated.item()
 
 
@@ -92,7 +102,7 @@ def test_failure_rate_sampler_prefers_failing_clips():
 
 
 def test_vector_env_conforms(library):
-    env = TrackingVectorEnv(library, TrackingConfig(num_envs=3), autoreset_mode=AutoresetMode.SAME_STEP)
+    env = SkillVectorEnv(tracking_env(library, 3), autoreset_mode=AutoresetMode.SAME_STEP)
     obs, info = env.reset(seed=7)
     assert obs.dtype == np.float32 and env.observation_space.contains(obs)
     assert env.single_action_space.shape == (69,) and env.action_space.shape == (3, 69)
@@ -100,12 +110,12 @@ def test_vector_env_conforms(library):
     seen_final = False
     for _ in range(40):
         obs, reward, terminated, truncated, info = env.step(actions)
-        assert obs.shape == (3, env.task.obs_dim) and reward.shape == (3,) and terminated.dtype == bool
+        assert obs.shape == (3, env.obs_dim) and reward.shape == (3,) and terminated.dtype == bool
         if "final_obs" in info:
             seen_final = True
             assert info["_final_obs"].dtype == bool and info["final_obs"].shape == obs.shape
     assert seen_final  # the gliding clip makes a standing humanoid fail, episodes end and restart
-    again = TrackingVectorEnv(library, TrackingConfig(num_envs=3), autoreset_mode=AutoresetMode.SAME_STEP)
+    again = SkillVectorEnv(tracking_env(library, 3), autoreset_mode=AutoresetMode.SAME_STEP)
     obs2, _ = again.reset(seed=7)
     np.testing.assert_array_equal(env.reset(seed=7)[0], obs2)
     env.close()

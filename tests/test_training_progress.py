@@ -9,7 +9,7 @@ from rich.console import Console
 from trainer_fixtures import TINY, still_library
 
 from training.progress import TrainingDisplay, stats_line
-from training.tracking_stage import TrackingTrainer, load_train_config
+from training.stages.tracking import TrackingStage, load_train_config
 
 STATS = {"iteration": 12, "samples": 98304, "samples_per_s": 1234.5, "mean_reward": 0.8125, "episode_length": 61.5,
          "failure_rate": 0.25, "value_loss": 10.5, "approx_kl": 0.0213, "clip_fraction": 0.27, "policy_lr": 2e-5}
@@ -52,7 +52,7 @@ def library():
 
 def test_a_signal_ends_training_after_the_iteration_with_a_checkpoint(library, tmp_path):
     out = tmp_path / "run"
-    trainer = TrackingTrainer(load_train_config(None, {**TINY, "out": str(out), "warmstart_env_steps": 0}), library)
+    trainer = TrackingStage(load_train_config(None, {**TINY, "runner.out": str(out), "warmstart.env_steps": 0}), library)
     before = signal.getsignal(signal.SIGTERM)
 
     def log(stats):
@@ -60,15 +60,15 @@ def test_a_signal_ends_training_after_the_iteration_with_a_checkpoint(library, t
             os.kill(os.getpid(), signal.SIGTERM)  # what `kill` or a scheduler's preemption sends
 
     stats = trainer.train(50, log=log)
-    assert stats["stopped"] and trainer.iteration == 2
+    assert stats["stopped"] and trainer.runner.iteration == 2
     assert signal.getsignal(signal.SIGTERM) is before  # the handler is only installed while training
-    resumed = TrackingTrainer(load_train_config(None, {**TINY, "out": str(out)}), library)
-    assert resumed.resume() and resumed.iteration == 2
-    assert "stopped" not in resumed.train(3) and resumed.iteration == 3
+    resumed = TrackingStage(load_train_config(None, {**TINY, "runner.out": str(out)}), library)
+    assert resumed.runner.resume() and resumed.runner.iteration == 2
+    assert "stopped" not in resumed.train(3) and resumed.runner.iteration == 3
 
 
 def test_a_second_signal_stops_at_once(library, tmp_path):
-    trainer = TrackingTrainer(load_train_config(None, {**TINY, "out": str(tmp_path / "run"), "warmstart_env_steps": 0}), library)
+    trainer = TrackingStage(load_train_config(None, {**TINY, "runner.out": str(tmp_path / "run"), "warmstart.env_steps": 0}), library)
 
     def log(stats):
         os.kill(os.getpid(), signal.SIGINT)
@@ -76,4 +76,4 @@ def test_a_second_signal_stops_at_once(library, tmp_path):
 
     with pytest.raises(KeyboardInterrupt):
         trainer.train(50, log=log)
-    assert trainer.iteration == 1
+    assert trainer.runner.iteration == 1

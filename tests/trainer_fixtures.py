@@ -6,8 +6,9 @@ from hetskills_runtime.motion.clip import MotionClip
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.sim.model import SimModel
 
-TINY = {"num_envs": 2, "ppo.steps_per_env": 4, "ppo.minibatches": 2, "ppo.epochs": 1, "decoder.state_hidden": [16],
-        "decoder.controller_hidden": [16], "decoder.state_feature_dim": 16, "encoder.hidden": [16], "critic_hidden": [16]}
+TINY = {"env.num_envs": 2, "algorithm.steps_per_env": 4, "algorithm.minibatches": 2, "algorithm.epochs": 1,
+        "model.decoder.state_hidden": [16], "model.decoder.controller_hidden": [16], "model.decoder.state_feature_dim": 16,
+        "model.encoder.hidden": [16], "model.critic_hidden": [16]}
 
 
 def still_library(frames: int = 31) -> MotionLibrary:

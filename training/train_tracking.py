@@ -1,10 +1,10 @@
 """Train stage 1 (tracking skill + shared decoder); resumes from ``<out>/checkpoint.pt``.
 
-    python -m training.train_tracking --config training/configs/tracking_cpu.yaml [--set key=value ...]
-    torchrun --nproc_per_node 2 -m training.train_tracking --config ... [--set backend=mujoco_warp]
+    python -m training.train_tracking --config training/configs/tracking_cpu.yaml [--set section.key=value ...]
+    torchrun --nproc_per_node 2 -m training.train_tracking --config ... [--set env.backend=mujoco_warp]
 
 ``--export DIR`` writes the safetensors skill files (shared_decoder, tracking) at the end;
-``--weights average`` exports the Polyak average of the policy (``policy_average_decay``).
+``--weights average`` exports the Polyak average of the policy (``runner.policy_average_decay``).
 On a terminal it shows a live panel, else one line per iteration. Ctrl-C (or SIGTERM) once
 finishes the iteration and writes the checkpoint; a second time stops at once.
 """
@@ -31,7 +31,8 @@ def main(argv: list[str] | None = None) -> int:
     import torch.distributed as dist
 
     from .progress import TrainingDisplay
-    from .tracking_stage import TrackingTrainer, init_distributed, load_train_config
+    from .runner import init_distributed
+    from .stages.tracking import TrackingStage, load_train_config
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--config", default=None)
@@ -50,37 +51,38 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     init_distributed()
     try:
-        trainer = TrackingTrainer(cfg)  # ValueError: networks the config cannot build
-        resumed = trainer.resume()  # RuntimeError: an unreadable checkpoint; ValueError: other networks
+        stage = TrackingStage(cfg)  # ValueError: networks the config cannot build
+        runner = stage.runner
+        resumed = runner.resume()  # RuntimeError: an unreadable checkpoint; ValueError: other networks
         if args.export:
-            trainer.exported_policy(args.weights)  # ValueError before training, not after it
+            runner.exported_policy(args.weights)  # ValueError before training, not after it
     except (ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    if trainer.rank == 0:
-        print(f"{'resuming at iteration ' + str(trainer.iteration) if resumed else 'starting'}: {len(trainer.library)} clips, "
-              f"{cfg.num_envs} envs x {trainer.world} ranks, out {cfg.out}", flush=True)
+    if runner.rank == 0:
+        print(f"{'resuming at iteration ' + str(runner.iteration) if resumed else 'starting'}: {len(stage.library)} clips, "
+              f"{cfg.env.num_envs} envs x {runner.world} ranks, out {cfg.runner.out}", flush=True)
 
-    total = args.iterations if args.iterations is not None else cfg.iterations
-    if trainer.rank == 0:
-        with TrainingDisplay(total, start=trainer.iteration, title="stage 1 PPO") as display:
-            stats = trainer.train(args.iterations, log=display.update)
+    total = args.iterations if args.iterations is not None else cfg.runner.iterations
+    if runner.rank == 0:
+        with TrainingDisplay(total, start=runner.iteration, title="stage 1 PPO") as display:
+            stats = stage.train(args.iterations, log=display.update)
     else:
-        stats = trainer.train(args.iterations)
-    if stats.get("stopped") and trainer.rank == 0:
-        print(f"stopped at iteration {trainer.iteration}; checkpoint {trainer.checkpoint_path}", flush=True)
+        stats = stage.train(args.iterations)
+    if stats.get("stopped") and runner.rank == 0:
+        print(f"stopped at iteration {runner.iteration}; checkpoint {runner.checkpoint_path}", flush=True)
     if args.params_out:
         import torch
 
-        torch.save({k: v.detach().clone() for k, v in trainer.policy.state_dict().items()}, f"{args.params_out}.{trainer.rank}.pt")
-    if args.resume_point and trainer.rank == 0:
-        trainer.save_resume_point(args.resume_point)
+        torch.save({k: v.detach().clone() for k, v in stage.policy.state_dict().items()}, f"{args.params_out}.{runner.rank}.pt")
+    if args.resume_point and runner.rank == 0:
+        runner.save_resume_point(args.resume_point)
         print(f"wrote resume point {args.resume_point}")
-    if args.export and trainer.rank == 0:
-        from skill_library.registry import export_tracking
+    if args.export and runner.rank == 0:
+        from skill_library.tracking.export import export_tracking
 
-        policy = trainer.exported_policy(args.weights)
-        export_tracking(args.export, policy.encoder, policy.decoder, trainer.manifest_common(args.weights))
+        policy = runner.exported_policy(args.weights)
+        export_tracking(args.export, policy.encoder, policy.decoder, stage.manifest_common(args.weights))
         print(f"exported shared_decoder and tracking ({args.weights} weights) to {args.export}")
     if dist.is_initialized():
         dist.destroy_process_group()

@@ -38,7 +38,7 @@ SCENE_FIT_VERSION = 2
 # The fixed chair geometry the simulator uses for clip chairs (sim/scene.py Chair defaults).
 SEAT_DEPTH = 0.45
 BACK_THICKNESS = 0.05
-# The fixed couch footprint (a platform; sim/tasks/clip_scene.py): long and wide enough for a lying SMPL body.
+# The fixed couch footprint (a platform; sim/clip_scene.py): long and wide enough for a lying SMPL body.
 COUCH_LENGTH = 2.0
 COUCH_WIDTH = 0.8
 

@@ -160,7 +160,7 @@ def build_system_prompt(scene: Scene | None = None, *, skills_root: Path | None 
     """The instructions for the model: the language, the skills (trained ones marked), the terminate
     predicates, the motion library's clip ids (when tracking runs here), the scene and the program JSON
     Schema. ``runnable_only``: ask for trained skills only."""
-    from skill_library.registry import DECODER_NAME, available
+    from ..skills import DECODER_NAME, available
 
     trained = set(available(skills_root))
     runs_here = DECODER_NAME in trained

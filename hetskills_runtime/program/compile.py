@@ -46,13 +46,12 @@ def load_checkpoints(program: Program, skills_root: Path | None = None) -> tuple
     against the manifest, the architecture built from its config, the fingerprints, the condition
     type, and one shared decoder for all. (What loaded, one problem line per what did not: no
     encoder registered, no checkpoint yet, or a damaged or mismatched checkpoint, named by path.)"""
-    from skill_library.checkpoints import CheckpointError, MissingCheckpointError
-    from skill_library.registry import DECODER_NAME, SKILLS, check_compatible, load_decoder, load_skill
+    from ..skills import DECODER_NAME, CheckpointError, MissingCheckpointError, check_compatible, load_decoder, load_skill, skills
 
     loaded: Checkpoints = {}
     problems: list[str] = []
     for name in [*program.skills, DECODER_NAME]:
-        if name != DECODER_NAME and name not in SKILLS:
+        if name != DECODER_NAME and name not in skills():
             problems.append(f"skill {name!r}: no encoder is registered for this skill yet (it arrives with its training stage)")
             continue
         load = partial(load_decoder, skills_root) if name == DECODER_NAME else partial(load_skill, name, skills_root, frozen=True)
@@ -131,9 +130,9 @@ def runnable_problems(program: Program, *, skills_root: Path | None = None, libr
 
 def compile_program(program: Program, *, skills_root: Path | None = None, library_dir: Path | None = None) -> ExecutionPlan:
     """The :class:`ExecutionPlan`, or a :class:`CompileError` listing every problem :func:`runnable_problems` names."""
-    from skill_library.registry import DECODER_NAME
-
     from ..motion.build import default_library_dir
+
+    from ..skills import DECODER_NAME
 
     problems, clip_ids, checkpoints = _check(program, skills_root, library_dir)
     if problems:

@@ -1,13 +1,16 @@
 """Running a compiled program: one simulation, one frozen shared decoder, encoders swapped per unit.
 
 K episodes run side by side (environment e is episode e; episode 0 starts exactly as
-written, episode e > 0 with hinge angles perturbed by seed + e). Every control step:
-condition features -> the unit's encoder -> latents -> shared decoder -> PD targets ->
-simulation -> recorder -> terminate predicates. An environment whose unit ended keeps
+written, episode e > 0 with hinge angles perturbed by seed + e). One loop runs every skill
+(:class:`~hetskills_runtime.skills.Skill`, looked up by the unit's ``skill``): at a unit's start
+``skill.begin`` resolves its condition; every control step ``skill.goal`` gives the encoder's
+named inputs -> the unit's encoder -> latents -> shared decoder -> PD targets -> simulation ->
+``skill.status`` -> recorder -> terminate predicates. The simulation is configured as the
+shared decoder's manifest says it was trained. An environment whose unit ended keeps
 following the last frame of its condition until every environment is done with the unit.
-A unit fails on a fall (the pelvis below 0.3 m), on losing its reference (mean body error
-against the tracking reference above 0.5 m: the paper's failure criterion, reported apart
-since the character may still stand), a simulation fault, or a timeout predicate; ``on_failure`` then
+A unit fails on a fall (the pelvis below 0.3 m), on losing its condition (the skill's
+``status``; tracking: mean body error against the reference above 0.5 m, the paper's failure
+criterion, reported apart since the character may still stand), a simulation fault, or a timeout predicate; ``on_failure`` then
 aborts that episode, skips to the next unit or retries the unit from its initialization.
 """
 
@@ -20,19 +23,19 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from .. import skills
 from ..character import rotations as R
 from ..character.skeleton import NUM_DOFS
-from ..constants import FAILURE_DISTANCE
-from ..motion.library import MotionLibrary, MotionState
+from ..env.observation import Observation
+from ..motion.library import MotionLibrary
 from ..sim.backend import HumanoidState, make_backend
-from ..sim.model import SimModel
-from ..sim.observations import tracking_features
+from ..sim.model import SimConfig, SimModel
+from ..skills import UnitContext
+from ..skills.registry import trained_sim_config
 from .compile import ExecutionPlan
-from .models import Retry, TrackingUnit
+from .models import Retry
 from .predicates import StepContext, TerminateEvaluator
-from .transition import Transition
 
-FALL_ERROR = FAILURE_DISTANCE  # m, mean body error against the reference
 FALL_HEIGHT = 0.3  # m, pelvis height
 
 
@@ -53,20 +56,6 @@ def _yaw_quat(yaw: Tensor) -> Tensor:
     return R.quat_from_axis_and_angle(axis, yaw)
 
 
-def align_reference(ref: MotionState, yaw: Tensor, shift: Tensor) -> MotionState:
-    """Turns a batch of reference states by ``yaw`` (N,) about Z and moves it by ``shift`` (N, 2)."""
-    q = _yaw_quat(yaw)
-    qb = q[:, None].expand(ref.body_rot.shape)
-    pos = R.quat_rotate(qb, ref.body_pos)
-    pos[..., :2] += shift[:, None]
-    rot = R.quat_mul(qb, ref.body_rot)
-    vel = R.quat_rotate(qb, ref.body_vel)
-    ang = R.quat_rotate(qb, ref.body_angvel)
-    local = ref.local_rot.clone()
-    local[:, 0] = rot[:, 0]
-    return MotionState(pos[:, 0], rot[:, 0], pos, rot, vel, ang, local, ref.hinge_pos, ref.hinge_vel, ref.contacts, ref.contacts_smooth)
-
-
 class ProgramExecutor:
     def __init__(self, plan: ExecutionPlan, *, episodes: int = 1, seed: int = 0, backend: str = "mujoco",
                  recorder=None, max_unit_seconds: float = 60.0, progress=None, end_on_fall: bool = True):
@@ -78,7 +67,9 @@ class ProgramExecutor:
         self.progress = progress
         self.max_unit_seconds = max_unit_seconds
         self.end_on_fall = end_on_fall
-        self.model = SimModel(scene=self.program.scene if self.program.scene.objects else None)
+        # The simulation the shared decoder was trained in (its manifest), else the defaults.
+        self.sim_config = trained_sim_config(plan.decoder_manifest) or SimConfig()
+        self.model = SimModel(self.sim_config, scene=self.program.scene if self.program.scene.objects else None)
         self.sim = make_backend(backend, self.model, episodes, seed)
         self.dt = self.model.config.control_dt
         self.library = MotionLibrary(plan.library_dir, clip_ids=plan.clip_ids) if plan.clip_ids else None
@@ -161,29 +152,21 @@ class ProgramExecutor:
         return outcomes
 
     def _run_unit(self, index: int, unit, env_ids: Tensor) -> tuple[list[str], Tensor, Tensor]:
-        if not isinstance(unit, TrackingUnit):
-            raise NotImplementedError(f"the executor runs tracking units so far; {unit.skill} arrives with its skill")
+        """One unit in episodes ``env_ids``: the one control loop of every skill."""
+        skill = skills.get(unit.skill)
         start = time.perf_counter()
         encoder = self.plan.encoders[unit.skill]
         self.swap_seconds.append(time.perf_counter() - start)
+        program_time = self.time
         self._initialize(unit, env_ids)
         n = len(env_ids)
-        clip = self.library.index_of(unit.condition.clip)
-        duration = float(self.library.durations[clip])
-        start_t = unit.condition.start
-        end_t = min(unit.condition.end or duration, duration)
-        speed = unit.condition.speed
         readout = self.sim.readout()
-        first = self.library.state([clip] * n, [start_t] * n)
-        if unit.condition.align == "character":
-            yaw = R.heading_angle(readout.body_rot[env_ids, 0]) - R.heading_angle(first.root_rot)
-            turned = R.quat_rotate(_yaw_quat(yaw), first.root_pos)
-            shift = readout.body_pos[env_ids, 0, :2] - turned[:, :2]
-        else:
-            yaw, shift = torch.zeros(n), torch.zeros(n, 2)
-        transition = self._transition(unit, readout, env_ids, align_reference(first, yaw, shift))
+        context = UnitContext(_Rows(readout, env_ids), self.library, self.program.scene,
+                              unit.initialization.starts_from_previous, program_time, self.dt, encoder)
+        condition = skill.begin(unit, context)
         evaluator = TerminateEvaluator(unit.terminate, self.program.scene, n)
         start_objects = {k: readout.object_pos[env_ids, j].clone() for j, k in enumerate(self.object_names)}
+        start_rotations = {k: readout.object_rot[env_ids, j].clone() for j, k in enumerate(self.object_names)}
         ended = torch.zeros(n, dtype=torch.bool)
         success = torch.zeros(n, dtype=torch.bool)
         ended_by = [""] * n
@@ -193,29 +176,23 @@ class ProgramExecutor:
             self.recorder.unit_event(index, unit.name or unit.skill, unit.skill, "start", time_s=self.time)
         steps = int(math.ceil(self.max_unit_seconds / self.dt))
         for _ in range(steps):
-            clip_t = start_t + elapsed * speed
-            refs = []
-            for k in (1, 2):
-                ref = align_reference(self.library.state([clip] * n, [min(clip_t + k * self.dt * speed, end_t)] * n), yaw, shift)
-                refs.append(transition.apply(ref, elapsed + k * self.dt) if transition is not None else ref)
-            proprio, goal = tracking_features(_Rows(readout, env_ids), refs)
+            inputs = Observation({**skill.goal(_Rows(readout, env_ids), condition, elapsed), "history": self.prev_action[env_ids]})
             with torch.no_grad():
-                latents = encoder(proprio, goal, self.prev_action[env_ids])
-                action = self.plan.decoder(proprio, latents)
+                latents = encoder(inputs)
+                action = self.plan.decoder(inputs["proprioception"], latents)
             targets = self.prev_action.clone()
             targets[env_ids] = action
             readout = self.sim.step(targets)
             self.prev_action[env_ids] = action
             elapsed += self.dt
             self.time += self.dt
-            now = refs[0]
-            error = (readout.body_pos[env_ids] - now.body_pos).norm(dim=-1).mean(-1)
+            status = skill.status(_Rows(readout, env_ids), condition, elapsed)
             low = readout.body_pos[env_ids, 0, 2] < FALL_HEIGHT
-            fell = (error > FALL_ERROR) | low | readout.faulted[env_ids]
+            fell = status.lost | low | readout.faulted[env_ids]
             ctx = StepContext(
                 readout.body_pos[env_ids], {k: readout.object_pos[env_ids, j] for j, k in enumerate(self.object_names)},
                 {k: readout.object_rot[env_ids, j] for j, k in enumerate(self.object_names)}, torch.full((n,), elapsed),
-                torch.full((n,), clip_t + self.dt * speed >= end_t - 1e-6), start_objects,
+                status.schedule_complete, start_objects, start_rotations,
             )
             done, failed_pred, reasons = evaluator.update(ctx)
             if self.recorder is not None:
@@ -225,13 +202,14 @@ class ProgramExecutor:
                 if ended[k]:
                     continue
                 if fell[k] and self.end_on_fall:
-                    ended[k], success[k], ended_by[k] = True, False, _failure(bool(readout.faulted[env_ids[k]]), bool(low[k]))
+                    reason = _failure(bool(readout.faulted[env_ids[k]]), bool(low[k]), status.lost_reason)
+                    ended[k], success[k], ended_by[k] = True, False, reason
                 elif done[k]:
                     ended[k], success[k], ended_by[k] = True, not bool(failed_pred[k]), reasons[k]
                 if ended[k]:
                     seconds[k] = elapsed
             if self.progress is not None:
-                self.progress(index, min(elapsed / max((end_t - start_t) / speed, self.dt), 1.0))
+                self.progress(index, status.progress)
             if ended.all():
                 break
         for k in range(n):
@@ -243,18 +221,11 @@ class ProgramExecutor:
                                          success=bool(success[k]), time_s=self.time, env=int(env_ids[k]))
         return ended_by, success, seconds
 
-    def _transition(self, unit: TrackingUnit, readout, env_ids: Tensor, clip_start: MotionState) -> Transition | None:
-        seconds = unit.condition.blend_in
-        if seconds <= 0.0 or not unit.initialization.starts_from_previous or self.time == 0.0:
-            return None
-        rows = _Rows(readout, env_ids)
-        return Transition.from_character(rows.body_pos, rows.body_rot, rows.body_vel, clip_start, seconds)
 
-
-def _failure(faulted: bool, low: bool) -> str:
+def _failure(faulted: bool, low: bool, lost_reason: str) -> str:
     if faulted:
         return "fault"
-    return "fall" if low else f"off reference (mean body error > {FALL_ERROR:g} m)"
+    return "fall" if low else lost_reason
 
 
 class _Rows:

@@ -14,6 +14,7 @@ import math
 import torch
 from torch import Tensor
 
+from ..character.rotations import quat_to_matrix
 from ..character.skeleton import body_index
 from ..sim.scene import Scene, StrikeTarget
 from .models import AllOf, AnyOf, Duration, KnockedDown, Lifted, Never, Placed, Reached, RelativeLocation, ScheduleComplete, Timeout
@@ -29,6 +30,17 @@ class StepContext:
     elapsed: Tensor  # (N,) seconds since the unit started
     schedule_done: Tensor  # (N,) bool
     start_object_pos: dict[str, Tensor]  # free object positions at the unit start
+    # free object rotations at the unit start; None (or an object missing) falls back to the scene's
+    # initial rotation of that object
+    start_object_rot: dict[str, Tensor] | None = None
+
+
+def _box_drop(box, rot: Tensor) -> Tensor:
+    """(N,) how far the lowest corner of ``box`` lies below its centre, at wxyz rotations ``rot`` (N, 4).
+
+    The corners are at ``R @ (±hx, ±hy, ±hz)``; the lowest has ``z = -sum_j |R[2, j]| h_j``."""
+    half = torch.tensor(box.size, dtype=rot.dtype, device=rot.device) / 2
+    return (quat_to_matrix(rot)[..., 2, :].abs() * half).sum(-1)
 
 
 class TerminateEvaluator:
@@ -65,18 +77,31 @@ class TerminateEvaluator:
         first = obj.points[0] if hasattr(obj, "points") else obj.position[:2]
         return torch.tensor(list(first)[:2], dtype=torch.float32).expand(self.num_envs, 2)
 
+    def _start_rot(self, name: str, ctx: StepContext) -> Tensor:
+        """(N, 4) wxyz rotation of free object ``name`` at the unit start."""
+        if ctx.start_object_rot is not None and name in ctx.start_object_rot:
+            return ctx.start_object_rot[name]
+        like = ctx.object_rot[name]
+        quat = torch.tensor(self.scene.object(name).quat, dtype=like.dtype, device=like.device)
+        return quat.expand(like.shape[0], 4)
+
     def _eval(self, pred, ctx: StepContext) -> tuple[Tensor, Tensor, list[str]]:
         """(ended, failed, reason per env) for one predicate node."""
         n = self.num_envs
         no = torch.zeros(n, dtype=torch.bool)
         if isinstance(pred, (AnyOf, AllOf)):
             parts = [self._eval(p, ctx) for p in pred.of]
-            ended = torch.stack([p[0] for p in parts])
+            ended = torch.stack([p[0] for p in parts])  # (K, N)
             failed = torch.stack([p[1] & p[0] for p in parts])
             if isinstance(pred, AnyOf):
-                reasons = [next((parts[k][2][e] for k in range(len(parts)) if parts[k][0][e]), "") for e in range(n)]
-                return ended.any(0), failed.any(0), reasons
-            return ended.all(0), failed.any(0), ["all(" + ", ".join(p.kind for p in pred.of) + ")"] * n
+                # the first member that holds names the end and says whether it is a failure
+                first = ended.to(torch.uint8).argmax(0)  # (N,): the first maximum, 0 where none holds
+                any_ended = ended.any(0)
+                fail = failed.gather(0, first[None])[0] & any_ended
+                reasons = [parts[k][2][e] if hit else "" for e, (k, hit) in enumerate(zip(first.tolist(), any_ended.tolist()))]
+                return any_ended, fail, reasons
+            all_ended = ended.all(0)
+            return all_ended, failed.any(0) & all_ended, ["all(" + ", ".join(p.kind for p in pred.of) + ")"] * n
         if isinstance(pred, Timeout):
             ended = ctx.elapsed >= pred.seconds - 1e-6
             return ended, ended.clone(), ["timeout"] * n
@@ -91,16 +116,27 @@ class TerminateEvaluator:
             near = (ctx.body_pos[:, body_index(pred.body), :2] - target).norm(dim=-1) <= pred.radius
             return self._held(pred, near, pred.frames), no, ["reached"] * n
         if isinstance(pred, Lifted):
-            rise = ctx.object_pos[pred.object][:, 2] - ctx.start_object_pos[pred.object][:, 2]
+            # the lowest corner now against the lowest corner at the unit start
+            box = self.scene.object(pred.object)
+            drop = _box_drop(box, ctx.object_rot[pred.object])
+            start_drop = _box_drop(box, self._start_rot(pred.object, ctx))
+            rise = (ctx.object_pos[pred.object][:, 2] - ctx.start_object_pos[pred.object][:, 2]) - (drop - start_drop)
             return self._held(pred, rise >= pred.height, pred.frames), no, ["lifted"] * n
         if isinstance(pred, Placed):
             platform = self.scene.object(pred.on)
             top = torch.tensor(platform.top, dtype=torch.float32)
             box = self.scene.object(pred.object)
             pos = ctx.object_pos[pred.object]
+            # the box centre in the platform's frame (turned by its yaw), against the top's half extents
             half = torch.tensor(platform.size[:2], dtype=torch.float32) / 2
-            inside = ((pos[:, :2] - top[:2]).abs() <= half).all(-1)
-            resting = (pos[:, 2] - (top[2] + box.size[2] / 2)).abs() < 0.05
+            yaw = getattr(platform, "yaw", 0.0)
+            c, s = math.cos(yaw), math.sin(yaw)
+            d = pos[:, :2] - top[:2]
+            local = torch.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], -1)
+            inside = (local.abs() <= half).all(-1)
+            # the box's lowest corner (rotated) rests on the top, within 5 cm
+            lowest = pos[:, 2] - _box_drop(box, ctx.object_rot[pred.object])
+            resting = (lowest - top[2]).abs() < 0.05
             on = inside & resting
             if pred.released:
                 hands = ctx.body_pos[:, [body_index("L_Hand"), body_index("R_Hand")]]

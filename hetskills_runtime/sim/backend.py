@@ -156,3 +156,10 @@ def make_backend(name: str, model: SimModel, num_envs: int, seed: int = 0, **kwa
     from .warp_backend import WarpBackend
 
     return WarpBackend(model, num_envs, seed, **kwargs)
+
+
+def reference_to_sim_state(ref, height_offset: float = 0.0) -> HumanoidState:
+    """The humanoid state of a batch of reference frames (a ``MotionState``), lifted by ``height_offset`` m."""
+    root_pos = ref.root_pos.clone()
+    root_pos[:, 2] += height_offset
+    return HumanoidState(root_pos, ref.root_rot, ref.body_vel[:, 0], ref.body_angvel[:, 0], ref.hinge_pos, ref.hinge_vel)

@@ -1,7 +1,7 @@
 """Fused CPU kernels (numba) for the per-step work of the tracking environment.
 
 The torch kernels of :mod:`.body_kinematics`, :mod:`.observations`, the backend's readout and
-:mod:`.tasks.tracking_rewards` issue about a hundred small tensor operations per control step;
+the tracking reward (``skill_library/tracking/rewards.py``) issue about a hundred small tensor operations per control step;
 on a CPU their dispatch and temporaries cost more than the arithmetic. These kernels do the
 same computation in one compiled loop per environment and return the same numbers (to
 float32 rounding; tests compare them):
@@ -9,8 +9,8 @@ float32 rounding; tests compare them):
 - :func:`readout`: rollout's final states and substep sensordata -> body poses and
   velocities, hinges, contact forces and flags, actuator forces, joint power;
 - :func:`observations`: proprioception and the K goal frames;
-- :func:`tracking_reward`: the eight weighted reward terms and the body position errors
-  (early termination);
+- the tracking reward's eight weighted terms and the body position errors live with the
+  skill, in ``skill_library/tracking/fused_reward.py``, built from this module's helpers;
 - :func:`body_state`: forward kinematics alone.
 
 They run on one thread: split over numba's threads (``parallel=True``) they measured no
@@ -31,6 +31,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+
 try:
     import numba
 except ImportError:  # pragma: no cover - numba is a declared dependency; the torch path still works without it
@@ -44,26 +45,26 @@ def available(*tensors: Tensor) -> bool:
     return all(t.device.type == "cpu" for t in tensors)
 
 
-def _jit(fn):
+def jit(fn):
     return numba.njit(cache=True, nogil=True)(fn) if numba is not None else fn
 
 
 # -- quaternion helpers (w, x, y, z), on scalars -----------------------------------------------
 
 
-@_jit
-def _qmul(aw, ax, ay, az, bw, bx, by, bz):
+@jit
+def qmul(aw, ax, ay, az, bw, bx, by, bz):
     return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
             aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
 
 
-@_jit
+@jit
 def _qrot(w, x, y, z, vx, vy, vz):
     tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
     return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
 
 
-@_jit
+@jit
 def _qmat(q, m):
     """Rotation matrix of the (normalised) quaternion q (4,) into m (3, 3)."""
     n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
@@ -80,7 +81,7 @@ def _qmat(q, m):
     m[2, 2] = 1 - 2 * (x * x + y * y)
 
 
-@_jit
+@jit
 def _heading_inverse(root_q, h):
     """h (3, 3): world -> heading frame (the inverse of the root's yaw about +Z)."""
     w, x, y, z = root_q[0], root_q[1], root_q[2], root_q[3]
@@ -92,14 +93,14 @@ def _heading_inverse(root_q, h):
     h[2, 0], h[2, 1], h[2, 2] = 0.0, 0.0, 1.0
 
 
-@_jit
+@jit
 def _rotate_into(h, v, out, k):
     out[k] = h[0, 0] * v[0] + h[0, 1] * v[1] + h[0, 2] * v[2]
     out[k + 1] = h[1, 0] * v[0] + h[1, 1] * v[1] + h[1, 2] * v[2]
     out[k + 2] = h[2, 0] * v[0] + h[2, 1] * v[1] + h[2, 2] * v[2]
 
 
-@_jit
+@jit
 def _six_d_into(m, out, k):
     """First two columns of m, column by column (the project's 6D convention)."""
     out[k], out[k + 1], out[k + 2] = m[0, 0], m[1, 0], m[2, 0]
@@ -109,7 +110,7 @@ def _six_d_into(m, out, k):
 # -- kernels -------------------------------------------------------------------------------------
 
 
-@_jit
+@jit
 def _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w_local, hinge_pos, hinge_vel, pos, rot, vel, angvel):
     n, nb = pos.shape[0], pos.shape[1]
     for e in range(n):
@@ -127,8 +128,8 @@ def _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w_local, hi
             cx, sx = math.cos(0.5 * a0), math.sin(0.5 * a0)
             cy, sy = math.cos(0.5 * a1), math.sin(0.5 * a1)
             cz, sz = math.cos(0.5 * a2), math.sin(0.5 * a2)
-            qxy = _qmul(cx, sx, 0.0, 0.0, cy, 0.0, sy, 0.0)
-            local = _qmul(qxy[0], qxy[1], qxy[2], qxy[3], cz, 0.0, 0.0, sz)
+            qxy = qmul(cx, sx, 0.0, 0.0, cy, 0.0, sy, 0.0)
+            local = qmul(qxy[0], qxy[1], qxy[2], qxy[3], cz, 0.0, 0.0, sz)
             # Hinge axes in the parent frame: x, then y turned by qx, then z turned by qx qy.
             ey = _qrot(cx, sx, 0.0, 0.0, 0.0, 1.0, 0.0)
             ez = _qrot(qxy[0], qxy[1], qxy[2], qxy[3], 0.0, 0.0, 1.0)
@@ -137,7 +138,7 @@ def _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w_local, hi
             off = _qrot(qp[0], qp[1], qp[2], qp[3], offsets[b, 0], offsets[b, 1], offsets[b, 2])
             for k in range(3):
                 pos[e, b, k] = pos[e, p, k] + off[k]
-            qb = _qmul(qp[0], qp[1], qp[2], qp[3], local[0], local[1], local[2], local[3])
+            qb = qmul(qp[0], qp[1], qp[2], qp[3], local[0], local[1], local[2], local[3])
             for k in range(4):
                 rot[e, b, k] = qb[k]
             w = _qrot(qp[0], qp[1], qp[2], qp[3], lw[0], lw[1], lw[2])
@@ -150,7 +151,7 @@ def _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w_local, hi
             vel[e, b, 2] = vel[e, p, 2] + wp[0] * d1 - wp[1] * d0
 
 
-@_jit
+@jit
 def _observations(body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, proprio, goal):
     """proprio (N, 289) and goal (N, K*576), laid out as :mod:`.observations` documents."""
     nb = body_pos.shape[1]
@@ -203,7 +204,7 @@ def _observations(body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, r
                 _rotate_into(h, v, goal[e], base + 3 * per + 12 * nb + 3 * b)
 
 
-@_jit
+@jit
 def _readout(states, sensor, qpos0, qvel0, root_qpos, root_qvel, hinge_qpos, hinge_qvel, contact_adr, force_adr, jointvel_adr,
              parents, offsets, root_pos, root_rot, root_vel, root_w, hinge_pos, hinge_vel, body_pos, body_rot, body_vel, body_angvel,
              contact_force, in_contact, actuator_force, joint_power, time):
@@ -246,61 +247,10 @@ def _readout(states, sensor, qpos0, qvel0, root_qpos, root_qvel, hinge_qpos, hin
     _body_state(parents, offsets, root_pos, root_rot, root_vel, root_w, hinge_pos, hinge_vel, body_pos, body_rot, body_vel, body_angvel)
 
 
-@_jit
-def _tracking_reward(coef, body_pos, body_rot, body_vel, body_angvel, ref_pos, ref_rot, ref_vel, ref_angvel, in_contact, feet,
-                     ref_contact, action, prev_action, joint_power, terms, max_error, mean_error):
-    """The weighted terms (8, N) of :func:`..tasks.tracking_rewards.tracking_reward` (same order,
-    same formulas) and each environment's largest and mean body position error (m)."""
-    w_gp, w_gr, w_jv, w_jav, w_rh = coef[0], coef[1], coef[2], coef[3], coef[4]
-    k_gp, k_gr, k_jv, k_jav, k_rh = coef[5], coef[6], coef[7], coef[8], coef[9]
-    w_contact, w_smooth, w_energy, energy_floor = coef[10], coef[11], coef[12], coef[13]
-    n, nb = body_pos.shape[0], body_pos.shape[1]
-    for e in range(n):
-        gp, gr, jv, jav, worst, mean = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        for b in range(nb):
-            sq = 0.0
-            for k in range(3):
-                d = ref_pos[e, b, k] - body_pos[e, b, k]
-                sq += d * d
-                d = ref_vel[e, b, k] - body_vel[e, b, k]
-                jv += d * d
-                d = ref_angvel[e, b, k] - body_angvel[e, b, k]
-                jav += d * d
-            gp += sq
-            dist = math.sqrt(sq)
-            worst = max(worst, dist)
-            mean += dist
-            q, p = ref_rot[e, b], body_rot[e, b]
-            dq = _qmul(q[0], q[1], q[2], q[3], p[0], -p[1], -p[2], -p[3])
-            angle = 2.0 * math.atan2(math.sqrt(dq[1] * dq[1] + dq[2] * dq[2] + dq[3] * dq[3]), abs(dq[0]))
-            gr += angle * angle
-        dh = ref_pos[e, 0, 2] - body_pos[e, 0, 2]
-        mismatch = 0.0
-        for f in range(feet.shape[0]):
-            touching = 0.0
-            for j in range(feet.shape[1]):
-                if in_contact[e, feet[f, j]]:
-                    touching = 1.0
-            mismatch += abs(touching - ref_contact[e, f])
-        smooth = 0.0
-        for j in range(action.shape[1]):
-            d = action[e, j] - prev_action[e, j]
-            smooth += d * d
-        terms[0, e] = w_gp * math.exp(-k_gp * gp / nb)
-        terms[1, e] = w_gr * math.exp(-k_gr * gr / nb)
-        terms[2, e] = w_jv * math.exp(-k_jv * jv / nb)
-        terms[3, e] = w_jav * math.exp(-k_jav * jav / nb)
-        terms[4, e] = w_rh * math.exp(-k_rh * dh * dh)
-        terms[5, e] = w_contact * mismatch / feet.shape[0]
-        terms[6, e] = w_smooth * smooth
-        terms[7, e] = max(w_energy * joint_power[e], energy_floor)
-        max_error[e], mean_error[e] = worst, mean / nb
-
-
 # -- torch-facing wrappers -------------------------------------------------------------------------
 
 
-def _np(t: Tensor) -> np.ndarray:
+def as_numpy(t: Tensor) -> np.ndarray:
     return t.detach().contiguous().numpy()
 
 
@@ -311,8 +261,8 @@ def body_state(parents: np.ndarray, offsets: Tensor, root_pos, root_rot, root_ve
     pos, rot = torch.empty(n, nb, 3, dtype=f), torch.empty(n, nb, 4, dtype=f)
     vel, angvel = torch.empty(n, nb, 3, dtype=f), torch.empty(n, nb, 3, dtype=f)
     _body_state(
-        np.ascontiguousarray(parents, dtype=np.int64), _np(offsets.to(f)), _np(root_pos.to(f)), _np(root_rot.to(f)),
-        _np(root_vel.to(f)), _np(root_angvel_local.to(f)), _np(hinge_pos.to(f)), _np(hinge_vel.to(f)),
+        np.ascontiguousarray(parents, dtype=np.int64), as_numpy(offsets.to(f)), as_numpy(root_pos.to(f)), as_numpy(root_rot.to(f)),
+        as_numpy(root_vel.to(f)), as_numpy(root_angvel_local.to(f)), as_numpy(hinge_pos.to(f)), as_numpy(hinge_vel.to(f)),
         pos.numpy(), rot.numpy(), vel.numpy(), angvel.numpy(),
     )
     return pos, rot, vel, angvel
@@ -325,8 +275,8 @@ def observations(body_pos, body_rot, body_vel, body_angvel, references: list) ->
     refs = [torch.stack([getattr(r, name).to(f) for r in references]) for name in ("body_pos", "body_rot", "body_vel", "body_angvel")]
     proprio = torch.empty(n, 12 * nb + 1, dtype=f)
     goal = torch.empty(n, len(references) * 24 * nb, dtype=f)
-    _observations(_np(body_pos.to(f)), _np(body_rot.to(f)), _np(body_vel.to(f)), _np(body_angvel.to(f)),
-                  *(_np(r) for r in refs), proprio.numpy(), goal.numpy())
+    _observations(as_numpy(body_pos.to(f)), as_numpy(body_rot.to(f)), as_numpy(body_vel.to(f)), as_numpy(body_angvel.to(f)),
+                  *(as_numpy(r) for r in refs), proprio.numpy(), goal.numpy())
     return proprio, goal
 
 
@@ -348,25 +298,8 @@ def readout(states: np.ndarray, sensor: np.ndarray, model, parents: np.ndarray, 
         np.ascontiguousarray(states), np.ascontiguousarray(sensor), 1, 1 + nq, model.root_qpos, model.root_qvel,
         *(np.ascontiguousarray(a, dtype=np.int64) for a in (model.hinge_qpos, model.hinge_qvel, model.contact_adr, model.force_adr,
                                                            model.jointvel_adr, parents)),
-        _np(offsets.to(f)), *(t.numpy() for t in out.values()),
+        as_numpy(offsets.to(f)), *(t.numpy() for t in out.values()),
     )
     for name in ("root_pos", "root_rot", "root_vel", "root_w"):
         del out[name]
     return out
-
-
-def tracking_reward(cfg, sim, ref, feet: np.ndarray, action: Tensor, prev_action: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-    """(weighted terms (8, N) in the order of ``tracking_rewards.TERM_NAMES``, largest body error (N,),
-    mean body error (N,)); ``cfg`` a TrackingRewardConfig, ``sim`` a SimReadout, ``ref`` a MotionState,
-    ``feet`` (2, bodies per foot) body indices."""
-    n = sim.body_pos.shape[0]
-    f = torch.float32
-    coef = np.array([cfg.w_gp, cfg.w_gr, cfg.w_jv, cfg.w_jav, cfg.w_rh, cfg.k_gp, cfg.k_gr, cfg.k_jv, cfg.k_jav, cfg.k_rh,
-                     cfg.w_contact, cfg.w_smooth, cfg.w_energy, cfg.energy_floor])
-    terms, worst, mean = torch.empty(8, n, dtype=f), torch.empty(n, dtype=f), torch.empty(n, dtype=f)
-    _tracking_reward(
-        coef, *(_np(t.to(f)) for t in (sim.body_pos, sim.body_rot, sim.body_vel, sim.body_angvel, ref.body_pos, ref.body_rot, ref.body_vel, ref.body_angvel)),
-        _np(sim.in_contact), np.ascontiguousarray(feet, dtype=np.int64), _np(ref.contacts_smooth.to(f)), _np(action.to(f)),
-        _np(prev_action.to(f)), _np(sim.joint_power.to(f)), terms.numpy(), worst.numpy(), mean.numpy(),
-    )
-    return terms, worst, mean

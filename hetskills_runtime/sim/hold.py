@@ -12,7 +12,7 @@ import torch
 from ..motion.library import MotionLibrary
 from .mujoco_backend import MujocoBackend
 from .model import SimConfig, SimModel
-from .tasks.tracking import reference_to_sim_state
+from .backend import reference_to_sim_state
 
 
 def hold_root_rollout(library: MotionLibrary, clip_id: str, seconds: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -56,7 +56,7 @@ from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 from torch import nn
 
-from hetskills_runtime.decoder import weights_fingerprint
+from ..decoder import weights_fingerprint
 
 FORMAT_VERSION = 1
 KINDS = ("decoder", "skill")

@@ -2,8 +2,19 @@
 
 Exploration is a fixed diagonal Gaussian on the action (log std ``action_log_std``); the
 policy's latents stay deterministic. The policy loss adds regularisers on the latents
-(``training.regularisers``); by default stage 1's ``L_mr`` and ``L_ar``, weighted by the
+(:mod:`.regularisers`); by default stage 1's ``L_mr`` and ``L_ar``, weighted by the
 config's ``lambda_mr`` and ``lambda_ar``.
+
+:class:`PPO` is the algorithm in rsl_rl's shape, driven by the runner::
+
+    action = ppo.act(obs)
+    obs, reward, terminated, truncated, info = env.step(action)
+    ppo.process_env_step(reward, terminated, truncated, info)
+    ...
+    ppo.compute_returns(obs); stats = ppo.update()
+
+Observations are the env's named groups (:class:`~hetskills_runtime.env.observation.Observation`);
+the storage keeps each group apart, and the policy and critic read them by name.
 """
 
 from __future__ import annotations
@@ -15,6 +26,10 @@ from dataclasses import dataclass
 import torch
 import torch.distributed as dist
 from torch import Tensor, nn
+
+from torch.nn.parallel import DistributedDataParallel
+
+from hetskills_runtime.env.observation import Observation
 
 from .regularisers import LatentBatch, Regulariser, add_regularisers, latent_regularisers
 
@@ -56,11 +71,13 @@ def value_loss(values: Tensor, returns: Tensor) -> Tensor:
 
 
 class RolloutStorage:
-    """T steps of N environments."""
+    """T steps of N environments; ``obs_sizes`` names the observation groups (or one int: a flat ``obs``)."""
 
-    def __init__(self, steps: int, num_envs: int, obs_dim: int, action_dim: int, latent_dim: int):
+    def __init__(self, steps: int, num_envs: int, obs_sizes: dict[str, int] | int, action_dim: int, latent_dim: int):
         self.steps, self.num_envs = steps, num_envs
-        self.obs = torch.zeros(steps, num_envs, obs_dim)
+        self.flat_obs = isinstance(obs_sizes, int)
+        sizes = {"obs": obs_sizes} if self.flat_obs else obs_sizes
+        self.groups = {k: torch.zeros(steps, num_envs, size) for k, size in sizes.items()}
         self.actions = torch.zeros(steps, num_envs, action_dim)
         self.log_probs = torch.zeros(steps, num_envs)
         self.values = torch.zeros(steps, num_envs)
@@ -74,9 +91,22 @@ class RolloutStorage:
 
     def add(self, obs, actions, log_probs, values, rewards, dones, prev_latents, has_prev) -> None:
         t = self.step
-        self.obs[t], self.actions[t], self.log_probs[t], self.values[t] = obs, actions, log_probs, values
+        for key, value in ({"obs": obs} if self.flat_obs else obs).items():
+            self.groups[key][t] = value
+        self.actions[t], self.log_probs[t], self.values[t] = actions, log_probs, values
         self.rewards[t], self.dones[t], self.prev_latents[t], self.has_prev[t] = rewards, dones, prev_latents, has_prev
         self.step += 1
+
+    @property
+    def obs(self):
+        """The stored observations, (T, N, ...): a tensor for a flat obs, else an Observation of groups."""
+        return self.groups["obs"] if self.flat_obs else Observation(self.groups)
+
+    def flat_observations(self):
+        """Every stored observation, (T * N, ...), in the form the policy takes."""
+        if self.flat_obs:
+            return self.groups["obs"].flatten(0, 1)
+        return Observation({k: v.flatten(0, 1) for k, v in self.groups.items()})
 
     def compute_returns(self, last_values: Tensor, gamma: float, lam: float) -> None:
         advantage = torch.zeros(self.num_envs)
@@ -94,15 +124,16 @@ class RolloutStorage:
         order = torch.randperm(total, generator=generator)
         adv = self.advantages.flatten()
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        obs = self.flat_observations()
         flat = {
-            "obs": self.obs.flatten(0, 1), "actions": self.actions.flatten(0, 1), "log_probs": self.log_probs.flatten(),
+            "actions": self.actions.flatten(0, 1), "log_probs": self.log_probs.flatten(),
             "returns": self.returns.flatten(), "advantages": adv, "prev_latents": self.prev_latents.flatten(0, 1),
             "has_prev": self.has_prev.flatten(),
         }
         size = total // count
         for k in range(count):
             idx = order[k * size : (k + 1) * size]
-            yield {name: value[idx] for name, value in flat.items()}
+            yield {"obs": obs[idx] if self.flat_obs else obs.rows(idx), **{name: value[idx] for name, value in flat.items()}}
 
 
 def ppo_update(
@@ -173,3 +204,94 @@ def _adapt_learning_rate(optimizer, kl: float, desired: float, low: float = 1e-6
             group["lr"] = max(low, group["lr"] / 1.5)
         elif 0.0 < kl < desired / 2.0:
             group["lr"] = min(high, group["lr"] * 1.5)
+
+
+class PPO:
+    """PPO over a policy ``obs -> (mean action, latents)`` and a critic ``obs -> value``.
+
+    Under DDP (``world > 1``) both are wrapped, gradients averaged; ``after_update(batch)`` (e.g.
+    the normalizers' statistics, which move only between iterations) runs on the whole rollout.
+    """
+
+    def __init__(self, policy: nn.Module, critic: nn.Module, cfg: PPOConfig, num_envs: int, obs_sizes: dict[str, int] | int,
+                 action_dim: int, latent_dim: int, generator: torch.Generator, world: int = 1,
+                 regularisers: Sequence[Regulariser] | None = None, after_update=None):
+        self.cfg, self.policy, self.critic, self.generator = cfg, policy, critic, generator
+        self.policy_ddp = DistributedDataParallel(policy) if world > 1 else policy
+        self.critic_ddp = DistributedDataParallel(critic) if world > 1 else critic
+        if world > 1:
+            self.policy_ddp.num_parts = getattr(policy, "num_parts", 1)
+        self.policy_opt = torch.optim.Adam(policy.parameters(), lr=cfg.policy_lr)
+        self.critic_opt = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr)
+        self.regularisers = regularisers
+        self.after_update = after_update
+        self.storage = RolloutStorage(cfg.steps_per_env, num_envs, obs_sizes, action_dim, latent_dim)
+        self.std = float(torch.exp(torch.tensor(cfg.action_log_std)))
+        self.prev_z = torch.zeros(num_envs, latent_dim)
+        self.has_prev = torch.zeros(num_envs)
+        self._pending: tuple | None = None
+
+    @torch.no_grad()
+    def act(self, obs) -> Tensor:
+        mean, z = self.policy(obs)
+        action = mean + self.std * torch.randn(mean.shape, generator=self.generator)
+        log_prob = gaussian_log_prob(action, mean, self.cfg.action_log_std)
+        value = self.critic(obs)
+        prev_z = torch.where(self.has_prev[:, None] > 0, self.prev_z, z)
+        self._pending = (obs, action, log_prob, value, z, prev_z)
+        return action
+
+    @torch.no_grad()
+    def process_env_step(self, reward: Tensor, terminated: Tensor, truncated: Tensor, info: dict) -> None:
+        """Stores the step ``act`` prepared; a truncated episode bootstraps from the value of its last state."""
+        if self._pending is None:
+            raise RuntimeError("process_env_step() before act()")
+        (obs, action, log_prob, value, z, prev_z), self._pending = self._pending, None
+        reward = reward.clone()
+        if truncated.any():
+            ids = info["done_ids"]
+            final = info["final_observation"]
+            rows = truncated[ids]
+            reward[ids[rows]] += self.cfg.gamma * self.critic(final[rows] if isinstance(final, Tensor) else final.rows(rows))
+        done = terminated | truncated
+        self.storage.add(obs, action, log_prob, value, reward, done.float(), prev_z, self.has_prev)
+        self.prev_z = z
+        self.has_prev = (~done).float()
+
+    @torch.no_grad()
+    def compute_returns(self, last_obs) -> None:
+        self.storage.compute_returns(self.critic(last_obs), self.cfg.gamma, self.cfg.gae_lambda)
+
+    def reset_episode_memory(self) -> None:
+        self.prev_z.zero_()
+        self.has_prev.zero_()
+
+    def update(self) -> dict[str, float]:
+        mean_reward = float(self.storage.rewards.mean())
+        stats = ppo_update(self.policy_ddp, self.critic_ddp, self.policy_opt, self.critic_opt, self.storage, self.cfg,
+                           self.generator, self.regularisers)
+        if self.after_update is not None:
+            with torch.no_grad():
+                self.after_update(self.storage.flat_observations())
+        return {"mean_reward": mean_reward, **stats}
+
+    # -- checkpoints (the keys stage 1's checkpoints have always had) ------------------------
+    def state_dict(self, optimizers: bool = True) -> dict:
+        state = {"policy": self.policy.state_dict(), "critic": self.critic.state_dict()}
+        if optimizers:
+            state.update(policy_opt=self.policy_opt.state_dict(), critic_opt=self.critic_opt.state_dict())
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        """Networks always; optimisers when the state has them (the config's learning rates win,
+        except a policy rate the adaptive schedule owns)."""
+        self.policy.load_state_dict(state["policy"])
+        self.critic.load_state_dict(state["critic"])
+        if "policy_opt" in state:
+            self.policy_opt.load_state_dict(state["policy_opt"])
+            self.critic_opt.load_state_dict(state["critic_opt"])
+            if self.cfg.desired_kl is None:
+                for group in self.policy_opt.param_groups:
+                    group["lr"] = self.cfg.policy_lr
+            for group in self.critic_opt.param_groups:
+                group["lr"] = self.cfg.critic_lr

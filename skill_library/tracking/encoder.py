@@ -1,12 +1,14 @@
 """The tracking skill's encoder ``F^trc``: part-wise future encoders (paper eq. 2).
 
 ``z_p = F_p(s_t, g_t, a_{t-1})`` for each body part p, deterministic, ``latent_dim`` each;
-``g_t`` holds K = 2 future reference frames. For 1-step inference the single known frame
+``g_t`` holds K = 2 future reference frames. It reads the observation groups
+``proprioception``, ``goal`` and ``history``. For 1-step inference the single known frame
 is duplicated into both slots (:func:`duplicate_first_frame`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 
 import torch
@@ -48,8 +50,11 @@ class TrackingEncoder(nn.Module):
         self.input_norm = RunningNorm(cfg.input_dim)
         self.encoders = nn.ModuleDict({p: mlp([cfg.input_dim, *cfg.hidden, cfg.latent_dim]) for p in self.part_names})
 
-    def forward(self, proprio: Tensor, goal: Tensor, prev_action: Tensor) -> dict[str, Tensor]:
-        x = self.input_norm(torch.cat([proprio, goal, prev_action], dim=-1))
+    def inputs(self, obs: Mapping[str, Tensor]) -> Tensor:
+        return torch.cat([obs["proprioception"], obs["goal"], obs["history"]], dim=-1)
+
+    def forward(self, obs: Mapping[str, Tensor]) -> dict[str, Tensor]:
+        x = self.input_norm(self.inputs(obs))
         return {p: enc(x) for p, enc in self.encoders.items()}
 
 

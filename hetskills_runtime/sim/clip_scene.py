@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from ..backend import SimBackend
-from ..scene import Chair, Platform, Scene
+from .backend import SimBackend
+from .scene import Chair, Platform, Scene
 
 REFERENCE_SEAT_HEIGHT = 0.45
 REFERENCE_COUCH_HEIGHT = 1.0

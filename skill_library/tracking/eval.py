@@ -13,7 +13,7 @@ Clips are batched over ``num_envs`` environments; an environment that finishes a
 starts the next pending one, and the policy runs on chunks of ``POLICY_BATCH`` rows, so
 a clip's result does not depend on ``num_envs``, to the last bit. ``steps=1`` evaluates
 1-step inference: the goal's first future frame is duplicated into every slot
-(:func:`~skill_library.tracking.duplicate_first_frame`).
+(:func:`~skill_library.tracking.encoder.duplicate_first_frame`).
 
 ``action_noise`` > 0 adds zero-mean Gaussian noise of that standard deviation (radians, on
 every PD target, drawn from ``seed`` for the whole batch each step, so a noisy result also
@@ -27,19 +27,19 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import numpy as np
 import torch
 from torch import Tensor
 
 from hetskills_runtime.constants import FAILURE_DISTANCE
+from hetskills_runtime.env.batched import EnvConfig
+from hetskills_runtime.env.observation import Observation
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.sim.model import SimConfig
-from hetskills_runtime.sim.tasks.tracking import TrackingConfig, TrackingTask
-from skill_library.tracking import duplicate_first_frame
 
-from .tracking_stage import TrackingPolicy
+from .policy import TrackingPolicy, one_step
+from .task import TrackingTaskConfig, make_tracking_env
 
 SEATED_PELVIS_DISTANCE = 0.1  # m: the pelvis on the seat where the reference sits
 ERROR_PARTS = ("root_relative_mm", "root_drift_mm", "root_height_mm")
@@ -201,14 +201,13 @@ class TrackingEval:
 POLICY_BATCH = 16
 
 
-def _act(policy: TrackingPolicy, obs: Tensor, steps: int) -> Tensor:
+def _act(policy: TrackingPolicy, obs: Observation, steps: int) -> Tensor:
     if steps == 1:
-        k = policy.encoder.config.future_frames
-        proprio, goal, prev = policy.split(obs)
-        obs = torch.cat([proprio, duplicate_first_frame(goal, k), prev], dim=-1)
-    n = obs.shape[0]
-    padded = torch.cat([obs, obs.new_zeros(-n % POLICY_BATCH, obs.shape[1])])
-    return torch.cat([policy(chunk)[0] for chunk in padded.split(POLICY_BATCH)])[:n]
+        obs = one_step(obs, policy.encoder.config.future_frames)
+    n = obs["proprioception"].shape[0]
+    padded = {k: torch.cat([v, v.new_zeros(-n % POLICY_BATCH, v.shape[1])]) for k, v in obs.items()}
+    chunks = [dict(zip(padded, parts)) for parts in zip(*(v.split(POLICY_BATCH) for v in padded.values()))]
+    return torch.cat([policy(chunk)[0] for chunk in chunks])[:n]
 
 
 def _check_steps(policy: TrackingPolicy, steps: int) -> None:
@@ -251,11 +250,10 @@ def evaluate_tracking(
     policy.eval()
     n_clips = len(library)
     n = min(num_envs, n_clips)
-    cfg = TrackingConfig(
-        num_envs=n, backend=backend, future_frames=policy.encoder.config.future_frames, rsi_probability=0.0,
-        termination_distance=1e9, max_episode_seconds=1e9, sim=_sim_config(policy, sim), error_parts=True,
+    env = make_tracking_env(
+        library, EnvConfig(num_envs=n, backend=backend, max_episode_seconds=1e9, sim=_sim_config(policy, sim)),
+        TrackingTaskConfig(future_frames=policy.encoder.config.future_frames, rsi_probability=0.0, termination_distance=1e9, error_parts=True),
     )
-    task = TrackingTask(library, cfg)
     done_clips: dict[int, ClipResult] = {}
     pending = list(range(n_clips))  # a queue: an env that finishes its clip starts the next one
     slot = [-1] * n  # clip index each env is tracking, -1 when idle
@@ -268,7 +266,7 @@ def evaluate_tracking(
         clips = [pending.pop(0) for _ in envs]
         for e, c in zip(envs, clips):
             slot[e], errors[e], parts[e], root_offsets[e] = c, [], [], []
-        return task.reset(torch.tensor(envs), torch.tensor(clips), torch.zeros(len(envs))).flat()
+        return env.reset(torch.tensor(envs), {"clip": torch.tensor(clips), "time": torch.zeros(len(envs))})
 
     def finish(e: int, faulted: bool) -> None:
         err = np.asarray(errors[e], dtype=np.float64)
@@ -294,8 +292,7 @@ def evaluate_tracking(
             action = _act(policy, obs, steps)
             if action_noise > 0:
                 action = action + action_noise * torch.randn(action.shape, generator=noise_generator)
-            o, _, _, _, info = task.step(action)
-            obs = o.flat()
+            obs, _, _, _, info = env.step(action)
             err, fault = info["mean_body_error"].tolist(), info["faulted"].tolist()
             offset = info["root_offset"]
             frame_parts = torch.stack([info["root_relative_error"], offset[:, :2].norm(dim=-1), offset[:, 2]], -1).tolist()
@@ -318,7 +315,7 @@ def evaluate_tracking(
             if restart:
                 obs = begin(restart)
     finally:
-        task.close()
+        env.close()
         policy.train(was_training)
         torch.set_num_threads(threads)
     results = [done_clips[i] for i in range(n_clips)]
@@ -378,34 +375,28 @@ def track_clip(
     index = library.index_of(clip_id)
     was_training = policy.training
     policy.eval()
-    cfg = TrackingConfig(
-        num_envs=1, backend=backend, future_frames=policy.encoder.config.future_frames, rsi_probability=0.0,
-        termination_distance=1e9, max_episode_seconds=1e9, sim=_sim_config(policy, sim),
+    env = make_tracking_env(
+        library, EnvConfig(num_envs=1, backend=backend, max_episode_seconds=1e9, sim=_sim_config(policy, sim)),
+        TrackingTaskConfig(future_frames=policy.encoder.config.future_frames, rsi_probability=0.0, termination_distance=1e9,
+                           end_at_clip_end=False),
     )
-    task = TrackingTask(library, cfg)
     duration = float(library.durations[index]) if seconds is None else min(seconds, float(library.durations[index]))
-    count = max(1, math.ceil(duration / task.dt - 1e-6))
+    count = max(1, math.ceil(duration / env.dt - 1e-6))
     sim_q, ref_q, err = [], [], []
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # see POLICY_BATCH
     try:
-        obs = task.reset(torch.tensor([0]), torch.tensor([index]), torch.zeros(1)).flat()
+        obs = env.reset(torch.tensor([0]), {"clip": torch.tensor([index]), "time": torch.zeros(1)})
         for _ in range(count):
-            # TrackingTask.step without reward and episode handling (it would reset the env at the clip end)
-            action = _act(policy, obs, steps)
-            task.readout = r = task.sim.step(action)
-            task.time += task.dt
-            task.elapsed += task.dt
-            task.prev_action = action.clone()
-            if bool(r.faulted[0]):
+            obs, _, _, _, info = env.step(_act(policy, obs, steps))
+            if bool(info["faulted"][0]):
                 break
-            ref = task.reference()
+            r, ref = env.readout, env.task.reference()
             err.append(float((r.body_pos[0] - ref.body_pos[0]).norm(dim=-1).mean()))
             sim_q.append(_qpos(r.body_pos[0, 0], r.body_rot[0, 0], r.hinge_pos[0]))
             ref_q.append(_qpos(ref.root_pos[0], ref.root_rot[0], ref.hinge_pos[0]))
-            obs = task.observe().flat()
     finally:
-        task.close()
+        env.close()
         policy.train(was_training)
         torch.set_num_threads(threads)
     return np.asarray(sim_q).reshape(-1, 76), np.asarray(ref_q).reshape(-1, 76), np.asarray(err)
@@ -415,52 +406,3 @@ def _qpos(root_pos: Tensor, root_rot: Tensor, hinges: Tensor) -> np.ndarray:
     return np.concatenate([root_pos.double().numpy(), root_rot.double().numpy(), hinges.double().numpy()])
 
 
-# -- loading ---------------------------------------------------------------------------
-def policy_from_checkpoint(path: str | Path) -> TrackingPolicy:
-    """The policy of a trainer ``checkpoint.pt`` (built from its saved config), in eval mode.
-
-    ``policy.sim_config`` is set to the training run's :class:`SimConfig`. Raises
-    :class:`FileNotFoundError` for a missing file, :class:`ValueError` for an unreadable one.
-    """
-    from skill_library.tracking import TrackingEncoder
-
-    from hetskills_runtime.decoder import SharedDecoder
-
-    from .config import from_dict
-    from .tracking_stage import TrackingTrainConfig
-
-    path = Path(path)
-    if path.is_dir():
-        path = path / "checkpoint.pt"
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no trainer checkpoint here")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-        cfg = from_dict(TrackingTrainConfig, state["config"], where=str(path))
-        policy = TrackingPolicy(TrackingEncoder(cfg.encoder), SharedDecoder(cfg.decoder))
-        policy.load_state_dict(state["policy"])
-    except (KeyError, RuntimeError, ValueError, TypeError, OSError, EOFError) as exc:
-        raise ValueError(f"{path}: not a usable tracking checkpoint ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from exc
-    policy.sim_config = cfg.sim
-    return policy.eval()
-
-
-def policy_from_skills(root: str | Path | None = None) -> TrackingPolicy:
-    """The shared decoder and the tracking skill from a skill folder (default: the registry's
-    root), checked to belong together. Raises the registry's ``CheckpointError`` /
-    ``MissingCheckpointError``."""
-    from skill_library.registry import check_compatible, load_decoder, load_skill
-
-    decoder, decoder_manifest = load_decoder(root, frozen=True)
-    encoder, skill_manifest = load_skill("tracking", root)
-    check_compatible(decoder_manifest, skill_manifest)
-    policy = TrackingPolicy(encoder, decoder)
-    sim = (skill_manifest.get("training") or {}).get("config", {}).get("sim")
-    if isinstance(sim, dict):
-        try:
-            from .config import from_dict
-
-            policy.sim_config = from_dict(SimConfig, sim, where="manifest.training.config.sim")
-        except (ValueError, TypeError):
-            pass
-    return policy.eval()

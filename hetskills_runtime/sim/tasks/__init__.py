@@ -1,1 +1,0 @@
-"""Tasks: one module per task, each a batched environment over a simulation backend."""

@@ -1,0 +1,1 @@
+"""The paper's training stages, one module each: config tree, what to build, and the entry point."""
