@@ -41,8 +41,9 @@ def free_port() -> int:
 def test_two_ranks_stay_identical(tmp_path):
     write_library(tmp_path / "lib")
     sets = [
-        f"library={tmp_path / 'lib'}", f"out={tmp_path / 'run'}", "num_envs=3", "ppo.steps_per_env=4", "ppo.minibatches=2", "ppo.epochs=1",
-        "decoder.state_hidden=[32]", "decoder.controller_hidden=[32]", "decoder.state_feature_dim=32", "encoder.hidden=[32]", "critic_hidden=[32]",
+        f"data.library={tmp_path / 'lib'}", f"runner.out={tmp_path / 'run'}", "env.num_envs=3", "algorithm.steps_per_env=4",
+        "algorithm.minibatches=2", "algorithm.epochs=1", "model.decoder.state_hidden=[32]", "model.decoder.controller_hidden=[32]",
+        "model.decoder.state_feature_dim=32", "model.encoder.hidden=[32]", "model.critic_hidden=[32]",
     ]
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_addr", "127.0.0.1", "--master_port", str(free_port()),
            "-m", "training.train_tracking", "--iterations", "2", "--params-out", str(tmp_path / "params")]

@@ -144,3 +144,34 @@ def test_a_policy_teacher_returning_action_and_latents_is_labelled_by_its_action
     with torch.no_grad():
         assert torch.equal(algo.storage.teacher_actions[0], tracker(obs)[0])
     assert not any(p.requires_grad for p in decoder.parameters())  # frozen with the teacher that shares it
+
+
+def test_observation_groups_are_stored_apart_and_the_teacher_reads_its_privileged_group():
+    """As in stages 2-3: the student reads proprioception and its goal; the teacher, the reference future."""
+    from hetskills_runtime.env.observation import Observation
+
+    torch.manual_seed(0)
+    decoder = nn.Linear(OBS + PARTS * LAT, ACT)
+    prior = nn.Linear(OBS, PARTS * LAT)
+
+    def student_fn(obs):
+        z = prior(obs["goal"])
+        return decoder(torch.cat([obs["proprioception"], z], -1)), z
+
+    student = nn.Module()
+    student.prior, student.forward = prior, student_fn
+    teacher = lambda future: future.sum(-1, keepdim=True).expand(-1, ACT)  # noqa: E731
+    sizes = {"proprioception": OBS, "goal": OBS}
+    algo = Distill(student, teacher, DistillConfig(steps_per_env=2, epochs=1, minibatches=1), ENVS, sizes, ACT, PARTS * LAT,
+                   num_parts=PARTS, frozen=[decoder])
+    obs = Observation(proprioception=torch.ones(ENVS, OBS), goal=torch.zeros(ENVS, OBS))
+    future = torch.arange(ENVS * 3, dtype=torch.float32).reshape(ENVS, 3)
+    for _ in range(2):
+        algo.act(obs, future)
+        algo.process_env_step(torch.zeros(ENVS, dtype=torch.bool))
+    stored = algo.storage.obs
+    assert set(stored) == {"proprioception", "goal"} and stored["proprioception"].shape == (2, ENVS, OBS)
+    assert torch.equal(stored["goal"], torch.zeros(2, ENVS, OBS))
+    assert torch.equal(algo.storage.teacher_actions[0, :, 0], future.sum(-1))  # labelled from the privileged input
+    stats = algo.update()
+    assert stats["action_loss"] > 0

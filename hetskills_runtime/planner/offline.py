@@ -21,7 +21,7 @@ from typing import Any, Optional, Union
 
 from pydantic import ValidationError
 
-from ..program.models import Program
+from ..program.models import Program, program_model
 from ..sim.scene import Scene
 from .scene_refs import ORDINALS, MentionError, SceneRefs, words
 from .task_description import Block, Sentence, TaskDescription, TaskDescriptionError, parse_task_description
@@ -471,7 +471,7 @@ def plan_offline(text: str, *, scene: Optional[Scene] = None, name: Optional[str
     data = {"name": name or _slug(desc.title or Path(filename).stem), "description": desc.description,
             "scene": scene.model_dump(mode="json"), "units": units}
     try:
-        return Program.model_validate(data)
+        return program_model().model_validate(data)
     except ValidationError as exc:  # a planned program the models refuse is a planner bug or an odd scene: say so
         lines = [f"{filename}: the planned program is invalid at {'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()]
         raise PlanError(lines) from None

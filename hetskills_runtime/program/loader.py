@@ -27,7 +27,7 @@ from typing import Any, Iterable, Optional, Union
 import yaml
 from pydantic import BaseModel, ValidationError
 
-from .models import Program
+from .models import Program, program_model, registered_units
 
 __all__ = [
     "SCHEMA_PATH", "Problem", "ProgramError", "dump_program", "load_program", "parse_program",
@@ -209,8 +209,8 @@ def _parse_yaml(text: str, filename: str) -> _Doc:
 
 
 def program_json_schema() -> dict:
-    """The program JSON Schema, generated from :class:`~.models.Program`."""
-    schema = Program.model_json_schema()
+    """The program JSON Schema, generated from :func:`~.models.program_model` (the registered skills' units included)."""
+    schema = program_model().model_json_schema()
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "$id": "https://hetskills.dev/schemas/program.schema.json",
@@ -223,15 +223,20 @@ def schema_text() -> str:
     return json.dumps(program_json_schema(), indent=2, ensure_ascii=False) + "\n"
 
 
-@lru_cache(maxsize=1)
 def _validator():
+    return _validator_for(registered_units())
+
+
+@lru_cache(maxsize=4)
+def _validator_for(extra_units: tuple):
     """A Draft 2020-12 validator for the program schema whose oneOf/anyOf descend only into
     the branch the instance selects (by the schema's ``discriminator``, else by JSON type) when
     exactly one can match; equivalent to plain oneOf/anyOf there, and fast."""
     import jsonschema
     from jsonschema.exceptions import ValidationError as SchemaError
 
-    schema = json.loads(SCHEMA_PATH.read_text()) if SCHEMA_PATH.is_file() else program_json_schema()
+    # The checked-in schema, unless a registered skill brings a unit it does not have yet (until `hetskills schema`).
+    schema = json.loads(SCHEMA_PATH.read_text()) if SCHEMA_PATH.is_file() and not extra_units else program_json_schema()
     helper = _SchemaErrors(schema)
     base = jsonschema.Draft202012Validator
 
@@ -506,7 +511,7 @@ def parse_program(text: str, filename: str = "<string>") -> Program:
     if errors:
         raise problems(item for err in errors for item in explain.explain(err))
     try:
-        program = Program.model_validate(data)
+        program = program_model().model_validate(data)
     except ValidationError as exc:
         items = []
         for e in exc.errors(include_url=False):

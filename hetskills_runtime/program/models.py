@@ -33,10 +33,11 @@ shared field types and scene references in :mod:`.common`; every public name is 
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 from typing import Annotated, Any, Literal, Optional, Union
 
-from pydantic import BaseModel, Discriminator, Field, PrivateAttr, Tag, model_validator
+from pydantic import BaseModel, Discriminator, Field, PrivateAttr, Tag, create_model, model_validator
 
 from ..sim.scene import Scene
 from .common import (  # noqa: F401  (re-exported: shared helpers and field types)
@@ -54,7 +55,7 @@ from .terminate import (  # noqa: F401  (re-exported)
 
 __all__ = [
     "SKILLS", "SCHEDULED_SKILLS", "CONDITION_CLASSES", "UNIT_CLASSES",
-    "Program", "TaskUnit", "AnyTaskUnit", "Initialization", "Spawn", "ClipFrame", "RelativeLocation", "Retry",
+    "Program", "program_model", "registered_units", "TaskUnit", "AnyTaskUnit", "Initialization", "Spawn", "ClipFrame", "RelativeLocation", "Retry",
     "TrackingCondition", "TextToMotionCondition", "VRTrackingCondition", "Keyframe", "InbetweeningCondition",
     "InteractionTarget", "SceneInteractionCondition", "PathFollowCondition", "StrikeCondition",
     "PickUpCondition", "CarryToCondition", "PutDownCondition",
@@ -352,3 +353,32 @@ class Program(_Model):
     def skills(self) -> list[str]:
         """The skills the program uses, in first-use order."""
         return list(dict.fromkeys(u.skill for u in self.units))
+
+
+# -- the language over the registered skills -----------------------------------------------------
+
+
+def registered_units() -> tuple[type[TaskUnit], ...]:
+    """Unit models of registered skills that the language does not define itself (a new skill's own)."""
+    from ..skills import skills
+
+    known = set(UNIT_CLASSES.values())
+    return tuple(s.unit_model for _, s in sorted(skills().items()) if s.unit_model not in known)
+
+
+def program_model() -> type[Program]:
+    """:class:`Program` over the language's units and every registered skill's unit model
+    (what the loader validates against and ``hetskills schema`` writes)."""
+    extra = registered_units()
+    return _program_with(extra) if extra else Program
+
+
+@lru_cache(maxsize=8)
+def _program_with(extra: tuple[type[TaskUnit], ...]) -> type[Program]:
+    for unit in extra:
+        tag = unit.model_fields["skill"].annotation
+        if getattr(tag, "__origin__", None) is not Literal:
+            raise TypeError(f"{unit.__name__}.skill must be a Literal of the skill's name (the units' discriminator)")
+    units = Annotated[Union[(*UNIT_CLASSES.values(), *extra)], Field(discriminator="skill")]
+    field = Program.model_fields["units"]
+    return create_model("Program", __base__=Program, units=(list[units], Field(min_length=1, description=field.description)))

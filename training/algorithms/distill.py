@@ -8,7 +8,7 @@ decoder, plus latent regularisers (by default ``L_mr`` and ``L_ar``, as in stage
 Nothing here knows a skill or a task: the student is ``obs -> (action, latents)``, the
 teacher ``teacher_obs -> action``; the caller owns the environment.
 
-    algo = Distill(student, teacher, DistillConfig(), num_envs, obs_dim, action_dim, latent_dim, num_parts=2)
+    algo = Distill(student, teacher, DistillConfig(), num_envs, env.observation_sizes, action_dim, latent_dim, num_parts=2)
     for _ in range(cfg.steps_per_env):
         action = algo.act(obs, teacher_obs)
         obs, teacher_obs, done = env.step(action)
@@ -25,6 +25,7 @@ import torch
 from torch import Tensor, nn
 
 from .regularisers import LatentBatch, Regulariser, add_regularisers, latent_regularisers
+from .storage import ObservationBuffer, select
 
 
 @dataclass
@@ -47,13 +48,18 @@ def action_loss(actions: Tensor, teacher_actions: Tensor) -> Tensor:
 class DistillStorage:
     """T steps of N environments: student inputs, teacher labels and the latents' previous step."""
 
-    def __init__(self, steps: int, num_envs: int, obs_dim: int, action_dim: int, latent_dim: int):
+    def __init__(self, steps: int, num_envs: int, obs_sizes: dict[str, int] | int, action_dim: int, latent_dim: int):
         self.steps, self.num_envs = steps, num_envs
-        self.obs = torch.zeros(steps, num_envs, obs_dim)
+        self.observations = ObservationBuffer(steps, num_envs, obs_sizes)
         self.teacher_actions = torch.zeros(steps, num_envs, action_dim)
         self.prev_latents = torch.zeros(steps, num_envs, latent_dim)
         self.has_prev = torch.zeros(steps, num_envs)
         self.step = 0
+
+    @property
+    def obs(self):
+        """The stored student inputs, (T, N, ...): a tensor, or an Observation of groups."""
+        return self.observations.stored()
 
     @property
     def full(self) -> bool:
@@ -63,20 +69,22 @@ class DistillStorage:
         if self.full:
             raise RuntimeError("DistillStorage is full: call update() first")
         t = self.step
-        self.obs[t], self.teacher_actions[t], self.prev_latents[t], self.has_prev[t] = obs, teacher_actions, prev_latents, has_prev
+        self.observations.put(t, obs)
+        self.teacher_actions[t], self.prev_latents[t], self.has_prev[t] = teacher_actions, prev_latents, has_prev
         self.step += 1
 
     def minibatches(self, count: int, generator: torch.Generator) -> Iterator[dict[str, Tensor]]:
         total = self.step * self.num_envs
         order = torch.randperm(total, generator=generator)
+        obs = self.observations.flattened(self.step)
         flat = {
-            "obs": self.obs[: self.step].flatten(0, 1), "teacher_actions": self.teacher_actions[: self.step].flatten(0, 1),
+            "teacher_actions": self.teacher_actions[: self.step].flatten(0, 1),
             "prev_latents": self.prev_latents[: self.step].flatten(0, 1), "has_prev": self.has_prev[: self.step].flatten(),
         }
         size = total // count
         for k in range(count):
             idx = order[k * size : (k + 1) * size]
-            yield {name: value[idx] for name, value in flat.items()}
+            yield {"obs": select(obs, idx), **{name: value[idx] for name, value in flat.items()}}
 
 
 def freeze(module: nn.Module) -> nn.Module:
@@ -100,7 +108,7 @@ class Distill:
         teacher: Callable[[Tensor], Tensor | tuple[Tensor, Tensor]],
         cfg: DistillConfig,
         num_envs: int,
-        obs_dim: int,
+        obs_sizes: dict[str, int] | int,
         action_dim: int,
         latent_dim: int,
         num_parts: int = 1,
@@ -120,7 +128,7 @@ class Distill:
         self.optimizer = torch.optim.Adam(params, lr=cfg.lr)
         self.regularisers = list(regularisers) if regularisers is not None else latent_regularisers(cfg.lambda_mr, cfg.lambda_ar, cfg.ar_phi)
         self.generator = generator if generator is not None else torch.Generator().manual_seed(0)
-        self.storage = DistillStorage(cfg.steps_per_env, num_envs, obs_dim, action_dim, latent_dim)
+        self.storage = DistillStorage(cfg.steps_per_env, num_envs, obs_sizes, action_dim, latent_dim)
         self.prev_z = torch.zeros(num_envs, latent_dim)
         self.has_prev = torch.zeros(num_envs)
         self._z: Tensor | None = None

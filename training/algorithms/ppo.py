@@ -29,9 +29,8 @@ from torch import Tensor, nn
 
 from torch.nn.parallel import DistributedDataParallel
 
-from hetskills_runtime.env.observation import Observation
-
 from .regularisers import LatentBatch, Regulariser, add_regularisers, latent_regularisers
+from .storage import ObservationBuffer, select
 
 
 @dataclass
@@ -75,9 +74,7 @@ class RolloutStorage:
 
     def __init__(self, steps: int, num_envs: int, obs_sizes: dict[str, int] | int, action_dim: int, latent_dim: int):
         self.steps, self.num_envs = steps, num_envs
-        self.flat_obs = isinstance(obs_sizes, int)
-        sizes = {"obs": obs_sizes} if self.flat_obs else obs_sizes
-        self.groups = {k: torch.zeros(steps, num_envs, size) for k, size in sizes.items()}
+        self.observations = ObservationBuffer(steps, num_envs, obs_sizes)
         self.actions = torch.zeros(steps, num_envs, action_dim)
         self.log_probs = torch.zeros(steps, num_envs)
         self.values = torch.zeros(steps, num_envs)
@@ -91,8 +88,7 @@ class RolloutStorage:
 
     def add(self, obs, actions, log_probs, values, rewards, dones, prev_latents, has_prev) -> None:
         t = self.step
-        for key, value in ({"obs": obs} if self.flat_obs else obs).items():
-            self.groups[key][t] = value
+        self.observations.put(t, obs)
         self.actions[t], self.log_probs[t], self.values[t] = actions, log_probs, values
         self.rewards[t], self.dones[t], self.prev_latents[t], self.has_prev[t] = rewards, dones, prev_latents, has_prev
         self.step += 1
@@ -100,13 +96,11 @@ class RolloutStorage:
     @property
     def obs(self):
         """The stored observations, (T, N, ...): a tensor for a flat obs, else an Observation of groups."""
-        return self.groups["obs"] if self.flat_obs else Observation(self.groups)
+        return self.observations.stored()
 
     def flat_observations(self):
         """Every stored observation, (T * N, ...), in the form the policy takes."""
-        if self.flat_obs:
-            return self.groups["obs"].flatten(0, 1)
-        return Observation({k: v.flatten(0, 1) for k, v in self.groups.items()})
+        return self.observations.flattened()
 
     def compute_returns(self, last_values: Tensor, gamma: float, lam: float) -> None:
         advantage = torch.zeros(self.num_envs)
@@ -133,7 +127,7 @@ class RolloutStorage:
         size = total // count
         for k in range(count):
             idx = order[k * size : (k + 1) * size]
-            yield {"obs": obs[idx] if self.flat_obs else obs.rows(idx), **{name: value[idx] for name, value in flat.items()}}
+            yield {"obs": select(obs, idx), **{name: value[idx] for name, value in flat.items()}}
 
 
 def ppo_update(
@@ -252,7 +246,7 @@ class PPO:
             ids = info["done_ids"]
             final = info["final_observation"]
             rows = truncated[ids]
-            reward[ids[rows]] += self.cfg.gamma * self.critic(final[rows] if isinstance(final, Tensor) else final.rows(rows))
+            reward[ids[rows]] += self.cfg.gamma * self.critic(select(final, rows))
         done = terminated | truncated
         self.storage.add(obs, action, log_prob, value, reward, done.float(), prev_z, self.has_prev)
         self.prev_z = z

@@ -21,6 +21,6 @@ def fail(message: str, code: int = 2) -> None:
 
 
 def library_dir(library: Optional[Path]) -> Path:
-    from .motion.build import default_library_dir
+    from ..motion.build import default_library_dir
 
     return library or default_library_dir()

@@ -9,9 +9,9 @@ from typing import Optional
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from .cli_common import LibraryOption, console, fail, library_dir
-from .constants import FAILURE_DISTANCE
-from .motion.build import portable_path
+from ..constants import FAILURE_DISTANCE
+from ..motion.build import portable_path
+from .common import LibraryOption, console, fail, library_dir
 
 eval_app = typer.Typer(no_args_is_help=True, help="Evaluate trained skills.")
 SkillsOption = typer.Option(None, "--skills", help="skill folder with shared_decoder + tracking (default: $HETSKILLS_SKILLS or the shipped skills)")
@@ -20,7 +20,7 @@ CheckpointOption = typer.Option(None, "--checkpoint", help="trainer checkpoint.p
 
 def _tracking_skill():
     """The registered tracking skill (the runtime reaches its evaluation through the registry)."""
-    from .skills import get
+    from ..skills import get
 
     try:
         return get("tracking")
@@ -30,7 +30,7 @@ def _tracking_skill():
 
 def _tracking_policy(skills: Optional[Path], checkpoint: Optional[Path]):
     """The tracking policy from --checkpoint or --skills; one-line errors (exit 2) otherwise."""
-    from .skills import CheckpointError, checkpoint_root
+    from ..skills import CheckpointError, checkpoint_root
 
     tracking = _tracking_skill()
     if skills is not None and checkpoint is not None:
@@ -66,7 +66,7 @@ def eval_tracking(
     --action-noise: success rate (mean body error never above 0.5 m) and MPJPE."""
     import json
 
-    from .motion.library import MotionLibrary
+    from ..motion.library import MotionLibrary
 
     evaluation = _tracking_skill().evaluation()
     GROUP_KEYS = evaluation.GROUP_KEYS
@@ -91,7 +91,7 @@ def eval_tracking(
             if outside is not None:
                 fail(f"--clip {outside.id} is in the {outside.split} split, not {split}")
         elif dataset or exclude_content:
-            from .motion.library import Manifest
+            from ..motion.library import Manifest
 
             split = split or "test"
             entries = Manifest.read(library_dir(library)).clips
@@ -134,7 +134,7 @@ def eval_tracking(
         import datetime
         import platform
 
-        from .skills.checkpoints import record_metrics
+        from ..skills.checkpoints import record_metrics
 
         summary = {k: v for k, v in result.to_dict().items() if k not in ("clips", "extra")}
         ok = sum(c.success for c in result.clips)
@@ -156,7 +156,7 @@ def track(
 ) -> None:
     """Physics tracking of one clip from its first frame (deterministic, 2-step), rendered with the
     reference as a translucent ghost."""
-    from .motion.library import MotionLibrary
+    from ..motion.library import MotionLibrary
 
     track_clip = _tracking_skill().evaluation().track_clip
 
@@ -171,9 +171,9 @@ def track(
         fail(str(exc))
     if len(err) == 0:
         fail(f"{clip_id}: the simulation faulted on the first step")
-    from .record.video import ClipRenderer, RenderOptions, write_mp4
+    from ..record.video import ClipRenderer, RenderOptions, write_mp4
 
-    from .sim.model import SimConfig
+    from ..sim.model import SimConfig
 
     dt = (getattr(policy, "sim_config", None) or SimConfig()).control_dt
     try:
@@ -182,8 +182,8 @@ def track(
         fail(str(exc))
     model = None
     if lib.entries[0].scene:  # the clip's chair, where the tracking world had it
-        from .sim.model import SimModel
-        from .sim.scene import Scene
+        from ..sim.model import SimModel
+        from ..sim.scene import Scene
 
         model = SimModel(getattr(policy, "sim_config", None) or SimConfig(), Scene.model_validate({"objects": lib.entries[0].scene})).mj
     with ClipRenderer(options, model) as renderer:

@@ -1,0 +1,37 @@
+"""The ``hetskills`` command line: ``app`` and the commands of the modules beside it.
+
+common.py   consoles, one-line errors, the --library option
+data.py     ``data build|check|list|caption|render``: the motion library
+sim.py      ``sim hold``: simulation checks
+tracking.py ``eval tracking`` and ``track``: evaluate and watch a tracking policy
+programs.py ``schema``, ``validate``, ``plan``, ``exec``, ``render``: skill programs and their recordings
+demo.py     ``demo``: the main job on the embedded default
+"""
+
+from __future__ import annotations
+
+import os
+
+import typer
+
+from . import data, demo, programs, sim, tracking
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="HetSkills: composable physics-based character skills.")
+# Commands are listed in this order in `hetskills --help` (the groups after them).
+app.command("demo")(demo.demo)
+app.command("track")(tracking.track)
+app.command("render")(programs.render)
+app.command("schema")(programs.schema)
+app.command("validate")(programs.validate)
+app.command("plan")(programs.plan_command)
+app.command("exec")(programs.exec_program)
+app.add_typer(data.data_app, name="data")
+app.add_typer(sim.sim_app, name="sim")
+app.add_typer(tracking.eval_app, name="eval")
+
+
+def main() -> None:  # pragma: no cover
+    app(prog_name="hetskills")
+
