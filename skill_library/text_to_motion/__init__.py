@@ -1,0 +1,1 @@
+"""Stage 2 of the paper: the text-to-motion skill (frozen text encoder, text-conditioned policy)."""
