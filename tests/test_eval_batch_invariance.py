@@ -74,3 +74,10 @@ def test_per_clip_results_are_identical_for_1_3_and_8_envs(policy, library):
         got = [(c.clip_id, c.frames, c.success, c.faulted, c.max_error_m, c.mpjpe_mm, c.root_relative_mm, c.root_drift_mm,
                 c.root_height_mm) for c in runs[n].clips]
         assert got == expected, f"num_envs={n} differs from num_envs=1"
+
+
+def test_more_environments_finishing_at_once_than_clips_left(policy):
+    """Three environments end their (equally long) clips on the same step with one clip left to start."""
+    library = MotionLibrary.from_clips([_clip(name, 0.3, 0.0, 0.5, 5) for name in "pqrs"])
+    result = evaluate_tracking(policy, library, num_envs=3)
+    assert [c.clip_id for c in result.clips] == list("pqrs") and all(c.frames == 9 for c in result.clips)

@@ -310,7 +310,7 @@ def evaluate_tracking(
                     root_offsets[e].append(root_distance[e])
                     if e in done:  # truncated at the clip end (the task already reset it elsewhere)
                         finish(e, False)
-                if slot[e] < 0 and pending:
+                if slot[e] < 0 and len(restart) < len(pending):  # several may finish in one step
                     restart.append(e)
             if restart:
                 obs = begin(restart)
