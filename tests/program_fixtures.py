@@ -28,8 +28,12 @@ def write_standing_library(folder: Path, names: list[str], frames: int) -> Path:
     return folder
 
 
-def export_untrained_tracking(folder: Path) -> Path:
-    """A tracking skill and shared decoder with small, freshly initialised networks."""
+def export_untrained_tracking(folder: Path, seed: int | None = None) -> Path:
+    """A tracking skill and shared decoder with small, freshly initialised networks (seeded when ``seed`` is given)."""
+    if seed is not None:
+        import torch
+
+        torch.manual_seed(seed)
     export_tracking(folder, TrackingEncoder(TrackingEncoderConfig(hidden=[32])),
                     SharedDecoder(DecoderConfig(state_hidden=[32], controller_hidden=[32])), {"data": {}, "training": {}})
     return folder

@@ -62,7 +62,7 @@ def collect(algo: Distill, done_at=None) -> list[torch.Tensor]:
         done = torch.zeros(ENVS, dtype=torch.bool)
         if done_at is not None and t == done_at:
             done[0] = True
-        algo.process_env_step(done)
+        algo.process_env_step(None, done, torch.zeros_like(done))
         obs = env_step(obs, action)
     return actions
 
@@ -168,7 +168,7 @@ def test_observation_groups_are_stored_apart_and_the_teacher_reads_its_privilege
     future = torch.arange(ENVS * 3, dtype=torch.float32).reshape(ENVS, 3)
     for _ in range(2):
         algo.act(obs, future)
-        algo.process_env_step(torch.zeros(ENVS, dtype=torch.bool))
+        algo.process_env_step(None, torch.zeros(ENVS, dtype=torch.bool), torch.zeros(ENVS, dtype=torch.bool))
     stored = algo.storage.obs
     assert set(stored) == {"proprioception", "goal"} and stored["proprioception"].shape == (2, ENVS, OBS)
     assert torch.equal(stored["goal"], torch.zeros(2, ENVS, OBS))

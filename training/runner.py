@@ -132,7 +132,7 @@ class OnPolicyRunner:
             self.check_resume(path, state.get("config", {}))
         self.alg.load_state_dict(state)
         if self.policy_average is not None:  # a checkpoint without one starts the average at its weights
-            self.policy_average.load_state_dict(state.get("policy_average", state["policy"]))
+            self.policy_average.load_state_dict(state.get("policy_average", self.alg.policy.state_dict()))
             self.average_iterations = state.get("policy_average_iterations", 0)
         task_state = {k: state[k] for k in self.env.task.state_dict() if k in state}
         if task_state and _same_shapes(task_state, self.env.task.state_dict()):  # a changed library restarts the sampler

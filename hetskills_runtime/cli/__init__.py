@@ -4,6 +4,7 @@ common.py   consoles, one-line errors, the --library option
 data.py     ``data build|check|list|caption|render``: the motion library
 sim.py      ``sim hold``: simulation checks
 tracking.py ``eval tracking`` and ``track``: evaluate and watch a tracking policy
+text_to_motion.py ``eval t2m`` and ``t2m``: evaluate the text-to-motion skill, render one prompt
 programs.py ``schema``, ``validate``, ``plan``, ``exec``, ``render``: skill programs and their recordings
 demo.py     ``demo``: the main job on the embedded default
 """
@@ -14,7 +15,7 @@ import os
 
 import typer
 
-from . import data, demo, programs, sim, tracking
+from . import data, demo, programs, sim, text_to_motion, tracking
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -22,6 +23,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, help="HetSkills: c
 # Commands are listed in this order in `hetskills --help` (the groups after them).
 app.command("demo")(demo.demo)
 app.command("track")(tracking.track)
+app.command("t2m")(text_to_motion.t2m)
 app.command("render")(programs.render)
 app.command("schema")(programs.schema)
 app.command("validate")(programs.validate)

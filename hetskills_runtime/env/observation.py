@@ -1,9 +1,11 @@
 """Named observation groups: what an env step hands to encoders, critics and storage.
 
 Groups (each ``(N, size)``): ``proprioception`` (the paper's ``s_t``, also what the shared
-decoder reads), ``goal`` (a skill's condition features, e.g. K tracking goal frames),
-``history`` (the previous action ``a_{t-1}``, or a skill's history tokens) and ``task`` (a
-downstream task's own observation). An encoder picks the groups it reads by name; a critic or
+decoder reads), ``goal`` (a skill's condition features, e.g. K tracking goal frames, or text
+embeddings), ``history`` (the previous action ``a_{t-1}``, which the env and the executor keep),
+``memory`` (past states a skill keeps, e.g. the text-to-motion skill's history frames), ``task``
+(a downstream task's own observation) and ``privileged`` (what only a teacher or a critic may
+see, e.g. the reference future a distillation teacher tracks). An encoder picks the groups it reads by name; a critic or
 an outside RL library reads the concatenation :meth:`Observation.flat` in :data:`GROUPS` order.
 """
 
@@ -12,7 +14,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-GROUPS = ("proprioception", "goal", "history", "task")
+GROUPS = ("proprioception", "goal", "history", "memory", "task", "privileged")
 
 
 class Observation(dict):

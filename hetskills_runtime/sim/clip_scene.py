@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from ..character import rotations as R
 from .backend import SimBackend
 from .scene import Chair, Platform, Scene
 
@@ -89,10 +90,17 @@ class ClipFurniture:
     def mjcf_worldbody(self) -> list[str]:
         return list(self._xml)
 
-    def place(self, sim: SimBackend, clip_of_env: Tensor) -> None:
-        """Moves every environment's furniture to that of its clip."""
+    def place(self, sim: SimBackend, clip_of_env: Tensor, yaw: Tensor | None = None, shift: Tensor | None = None) -> None:
+        """Moves every environment's furniture to that of its clip; with ``yaw`` (N,) and ``shift`` (N, 2),
+        turned about Z and moved as the clip's reference was (a clip aligned to where an episode starts)."""
         for k, name in enumerate(self.names):
-            sim.set_mocap(name, self.pos[clip_of_env, k], self.rot[clip_of_env, k])
+            pos, rot = self.pos[clip_of_env, k], self.rot[clip_of_env, k]
+            if yaw is not None:
+                q = torch.stack([torch.cos(yaw / 2), torch.zeros_like(yaw), torch.zeros_like(yaw), torch.sin(yaw / 2)], -1)
+                pos = R.quat_rotate(q, pos)
+                pos[:, :2] += shift
+                rot = R.quat_mul(q, rot)
+            sim.set_mocap(name, pos, rot)
 
 
 class CombinedScene:

@@ -63,6 +63,24 @@ def _patch(state, index: Tensor, part) -> None:
         getattr(state, f.name)[index] = getattr(part, f.name)
 
 
+def restart_references(refs: list, fresh: list, ids: Tensor, num_envs: int) -> list:
+    """The cached references (k = 0..K, every env) with rows ``ids`` replaced by ``fresh`` (a new episode's)."""
+    if not refs:
+        refs = [rows(r, torch.zeros(num_envs, dtype=torch.long)) for r in fresh]
+    for full, part in zip(refs, fresh):
+        _patch(full, ids, part)
+    return refs
+
+
+def place_furniture(furniture: ClipFurniture, env, ids: Tensor, clips: Tensor, yaw: Tensor | None = None, shift: Tensor | None = None) -> None:
+    """Every env's furniture where its clip has it, ``ids`` now on ``clips`` (turned and moved by ``yaw``/``shift``)."""
+    if not furniture.count:
+        return
+    placed = env.episode["clip"].clone() if "clip" in env.episode else torch.zeros(env.num_envs, dtype=torch.long)
+    placed[ids] = clips
+    furniture.place(env.sim, placed, yaw, shift)
+
+
 class TrackingTask:
     def __init__(self, library: MotionLibrary, config: TrackingTaskConfig | None = None):
         self.cfg = config or TrackingTaskConfig()
@@ -101,14 +119,8 @@ class TrackingTask:
             times = torch.where(rsi, start_frame / fps, torch.zeros(len(ids), dtype=torch.float64))
         times = torch.as_tensor(times, dtype=torch.float64)
         fresh = self._references(clips, times)
-        if not self.refs:
-            self.refs = [rows(r, torch.zeros(env.num_envs, dtype=torch.long)) for r in fresh]
-        for full, part in zip(self.refs, fresh):
-            _patch(full, ids, part)
-        if self.furniture.count:
-            placed = env.episode["clip"].clone() if "clip" in env.episode else torch.zeros(env.num_envs, dtype=torch.long)
-            placed[ids] = clips
-            self.furniture.place(env.sim, placed)
+        self.refs = restart_references(self.refs, fresh, ids, env.num_envs)
+        place_furniture(self.furniture, env, ids, clips)
         return EpisodeStart(reference_to_sim_state(fresh[0], self.cfg.init_height_offset), fresh[0].hinge_pos, times, {"clip": clips})
 
     def reference(self, ahead: int = 0) -> MotionState:
@@ -141,7 +153,7 @@ class TrackingTask:
         env = self.env
         self.refs = self._references(self.clip, env.time)
         ref = self.refs[0]
-        reward, terms, worst_error, mean_error = self._reward(r, ref, actions, prev_action)
+        reward, terms, worst_error, mean_error = tracking_reward_and_errors(self.cfg.reward, r, ref, actions, prev_action)
         terminated = worst_error > self.cfg.termination_distance
         truncated = env.time >= self.library.durations[self.clip] - 1e-6
         if not self.cfg.end_at_clip_end:
@@ -151,15 +163,18 @@ class TrackingTask:
             info["root_offset"], info["root_relative_error"] = tracking_error_parts(r.body_pos, ref.body_pos)
         return TaskStep(reward, terms, terminated, truncated, info)
 
-    def _reward(self, r: SimReadout, ref: MotionState, actions: Tensor, prev_action: Tensor):
-        """(reward, weighted terms, largest and mean body position error) of each environment."""
-        if fused_kernels.available(r.body_pos, actions):
-            stacked, worst, mean = fused_reward.tracking_reward(self.cfg.reward, r, ref, _FEET, actions, prev_action)
-            return stacked.sum(0), dict(zip(TERM_NAMES, stacked)), worst, mean
-        feet = torch.stack([r.in_contact[:, torch.from_numpy(f)].any(-1) for f in _FEET], -1)
-        reward, terms = tracking_reward(self.cfg.reward, r, ref, feet, ref.contacts_smooth, actions, prev_action)
-        deviation = (r.body_pos - ref.body_pos).norm(dim=-1)
-        return reward, terms, deviation.max(-1).values, deviation.mean(-1)
+
+
+def tracking_reward_and_errors(cfg: TrackingRewardConfig, r: SimReadout, ref: MotionState, actions: Tensor, prev_action: Tensor):
+    """(reward, weighted terms, largest and mean body position error) of each environment against ``ref``:
+    the fused CPU kernel where it applies, else the torch terms of :mod:`.rewards`."""
+    if fused_kernels.available(r.body_pos, actions):
+        stacked, worst, mean = fused_reward.tracking_reward(cfg, r, ref, _FEET, actions, prev_action)
+        return stacked.sum(0), dict(zip(TERM_NAMES, stacked)), worst, mean
+    feet = torch.stack([r.in_contact[:, torch.from_numpy(f)].any(-1) for f in _FEET], -1)
+    reward, terms = tracking_reward(cfg, r, ref, feet, ref.contacts_smooth, actions, prev_action)
+    deviation = (r.body_pos - ref.body_pos).norm(dim=-1)
+    return reward, terms, deviation.max(-1).values, deviation.mean(-1)
 
 
 def make_tracking_env(library: MotionLibrary, env: EnvConfig | None = None, task: TrackingTaskConfig | None = None,

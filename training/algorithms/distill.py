@@ -6,13 +6,15 @@ norm per sample, not squared) between the student's and teacher's actions after 
 decoder, plus latent regularisers (by default ``L_mr`` and ``L_ar``, as in stage 2).
 
 Nothing here knows a skill or a task: the student is ``obs -> (action, latents)``, the
-teacher ``teacher_obs -> action``; the caller owns the environment.
+teacher ``teacher_obs -> action``; ``teacher_view(obs)`` picks the teacher's inputs from the
+env's observation (e.g. its ``privileged`` group, which the student's stored inputs leave out).
+It has the runner's algorithm interface (:class:`training.runner.OnPolicyRunner`)::
 
-    algo = Distill(student, teacher, DistillConfig(), num_envs, env.observation_sizes, action_dim, latent_dim, num_parts=2)
+    algo = Distill(student, teacher, DistillConfig(), num_envs, sizes, action_dim, latent_dim, num_parts=2, teacher_view=view)
     for _ in range(cfg.steps_per_env):
-        action = algo.act(obs, teacher_obs)
-        obs, teacher_obs, done = env.step(action)
-        algo.process_env_step(done)
+        action = algo.act(obs)
+        obs, reward, terminated, truncated, info = env.step(action)
+        algo.process_env_step(reward, terminated, truncated, info)
     stats = algo.update()
 """
 
@@ -115,8 +117,11 @@ class Distill:
         frozen: Sequence[nn.Module] = (),
         regularisers: Sequence[Regulariser] | None = None,
         generator: torch.Generator | None = None,
+        teacher_view: Callable | None = None,
+        after_update: Callable | None = None,
     ):
         self.student, self.teacher, self.cfg, self.num_parts = student, teacher, cfg, num_parts
+        self.teacher_view, self.after_update = teacher_view, after_update
         for module in frozen:
             freeze(module)
         if isinstance(teacher, nn.Module):
@@ -133,12 +138,21 @@ class Distill:
         self.has_prev = torch.zeros(num_envs)
         self._z: Tensor | None = None
 
+    @property
+    def policy(self) -> nn.Module:
+        return self.student
+
     @torch.no_grad()
-    def act(self, obs: Tensor, teacher_obs: Tensor | None = None) -> Tensor:
-        """The student's action for the environment; the teacher's label (on ``teacher_obs``, default
-        ``obs``: the teacher may see privileged inputs such as the reference future) is stored."""
+    def act(self, obs, teacher_obs=None) -> Tensor:
+        """The student's action for the environment; the teacher's label (on ``teacher_obs``, else
+        ``teacher_view(obs)``, else ``obs``: the teacher may see privileged inputs such as the
+        reference future) is stored, with the student's inputs (``obs`` less its ``privileged`` group)."""
+        if teacher_obs is None:
+            teacher_obs = self.teacher_view(obs) if self.teacher_view is not None else obs
+        if isinstance(obs, dict) and "privileged" in obs:
+            obs = type(obs)({k: v for k, v in obs.items() if k != "privileged"})
         action, z = self.student(obs)
-        label = self.teacher(obs if teacher_obs is None else teacher_obs)
+        label = self.teacher(teacher_obs)
         if isinstance(label, tuple):  # a policy's (action, latents), e.g. the stage-1 tracker's
             label = label[0]
         prev_z = torch.where(self.has_prev[:, None] > 0, self.prev_z, z)
@@ -146,8 +160,10 @@ class Distill:
         self._z = z
         return action
 
-    def process_env_step(self, dones: Tensor) -> None:
-        """After the environment stepped with ``act``'s action: a done episode has no previous latent."""
+    def process_env_step(self, reward: Tensor | None, terminated: Tensor, truncated: Tensor, info: dict | None = None) -> None:
+        """After the environment stepped with ``act``'s action: a done episode has no previous latent
+        (the reward is not used)."""
+        dones = terminated | truncated
         if self._z is None:
             raise RuntimeError("process_env_step() before act()")
         self.prev_z, self._z = self._z, None
@@ -170,8 +186,33 @@ class Distill:
                 for name, value in logged.items():
                     sums[name] = sums.get(name, 0.0) + float(value.detach())
                 batches += 1
+        if self.after_update is not None:
+            with torch.no_grad():
+                self.after_update(self.storage.observations.flattened(self.storage.step))
         self.storage.step = 0
         return {k: v / batches for k, v in sums.items()}
+
+    # -- the runner's interface ------------------------------------------------------------
+    def compute_returns(self, last_obs) -> None:
+        """Nothing to bootstrap: the labels are the teacher's actions."""
+
+    def reset_episode_memory(self) -> None:
+        self.prev_z.zero_()
+        self.has_prev.zero_()
+
+    def state_dict(self, optimizers: bool = True) -> dict:
+        trainable = {k: v for k, v in self.student.state_dict().items()}
+        state = {"student": trainable}
+        if optimizers:
+            state["optimizer"] = self.optimizer.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        self.student.load_state_dict(state["student"])
+        if "optimizer" in state:
+            self.optimizer.load_state_dict(state["optimizer"])
+            for group in self.optimizer.param_groups:
+                group["lr"] = self.cfg.lr
 
     def loss(self, mb: dict[str, Tensor]) -> dict[str, Tensor]:
         """``loss`` (the total, with gradient), ``action_loss`` and each regulariser's unweighted term."""

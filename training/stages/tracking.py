@@ -17,7 +17,7 @@ from pathlib import Path
 import torch
 
 from hetskills_runtime.character.skeleton import NUM_DOFS
-from hetskills_runtime.config import from_dict
+from hetskills_runtime.config import load_yaml_config
 from hetskills_runtime.decoder import DecoderConfig, SharedDecoder
 from hetskills_runtime.env.batched import EnvConfig
 from hetskills_runtime.motion.build import portable_path
@@ -77,22 +77,8 @@ class TrackingTrainConfig:
 def load_train_config(path: str | Path | None, overrides: dict | None = None) -> TrackingTrainConfig:
     """The YAML at ``path`` (the tree, or a flat stage-1 config of before the tree) with ``--set``
     overrides (dotted keys of the tree) applied; errors name the file and the field."""
-    import yaml
-
-    data: dict = {}
-    if path is not None:
-        try:
-            data = yaml.safe_load(Path(path).read_text()) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise ValueError(f"{path}: cannot read training config ({exc})") from exc
-    for key, value in (overrides or {}).items():
-        node = data
-        *parents, leaf = key.split(".")
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = value
-    data = upgrade_stage1_config(data)  # also moves flat override keys (num_envs=..., ppo.epochs=...) into the tree
-    cfg = from_dict(TrackingTrainConfig, data, where=str(path or "config"))
+    # The upgrade also moves flat override keys (num_envs=..., ppo.epochs=...) into the tree.
+    cfg = load_yaml_config(TrackingTrainConfig, path, overrides, upgrade=upgrade_stage1_config)
     cfg.check()
     return cfg
 

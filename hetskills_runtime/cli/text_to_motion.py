@@ -1,0 +1,80 @@
+"""``hetskills eval t2m`` and ``hetskills t2m``: evaluate the text-to-motion skill, and render one prompt."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from .common import LibraryOption, console, fail, library_dir
+from .tracking import eval_app
+
+SkillsOption = typer.Option(None, "--skills", help="skill folder with shared_decoder + text_to_motion (default: $HETSKILLS_SKILLS or the shipped skills)")
+
+
+def _skill():
+    from ..skills import get
+
+    try:
+        return get("text_to_motion")
+    except KeyError as exc:
+        fail(str(exc.args[0]))
+
+
+@eval_app.command("t2m")
+def eval_t2m(
+    split: str = typer.Option("test", "--split", help="train or test"),
+    skills: Optional[Path] = SkillsOption,
+    library: Optional[Path] = LibraryOption,
+    json_out: Optional[Path] = typer.Option(None, "--json", help="write every clip's result as JSON here"),
+) -> None:
+    """Generate every captioned clip of a split (2-9 s) from its first caption, from the clip's first frame and
+    from a neutral standing pose: success at 0.3 m and 0.5 m mean body error against the aligned clip."""
+    import json
+
+    from ..skills import CheckpointError
+
+    if split not in ("train", "test"):
+        fail(f"--split must be train or test, got '{split}'")
+    evaluation = _skill().evaluation()
+    try:
+        policy = evaluation.policy_from_skills(skills)
+        lib, captions = evaluation.captioned_test_set(library_dir(library), split)
+    except (CheckpointError, FileNotFoundError, ValueError) as exc:
+        fail(str(exc).splitlines()[0])
+    console.print(f"generating {len(lib)} {split} clips from their captions (first frame and neutral starts)", highlight=False)
+    result = evaluation.evaluate_t2m(policy, lib, captions, sim=policy.sim_config)
+    console.print(evaluation.success_table(result, f"text-to-motion, {split} split ({len(lib)} clips)"))
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(result.to_dict(), indent=1))
+        console.print(f"wrote {json_out}")
+
+
+def t2m(
+    prompt: str = typer.Argument(..., help='what the character does, e.g. "a person waves both hands"'),
+    out: Path = typer.Option(..., "--out", help="MP4 to write"),
+    seconds: float = typer.Option(6.0, "--seconds", min=0.1, help="how long to follow the prompt"),
+    arm_prompt: Optional[str] = typer.Option(None, "--arm-prompt", help="a different prompt for the arms"),
+    skills: Optional[Path] = SkillsOption,
+    library: Optional[Path] = LibraryOption,
+) -> None:
+    """Render one prompt from a neutral standing start (a one-unit program, run by `hetskills exec`)."""
+    import shutil
+
+    import yaml
+
+    from .programs import exec_program
+
+    condition = {"prompt": prompt} if arm_prompt is None else {"arm_prompt": arm_prompt, "body_prompt": prompt}
+    program = {"name": "t2m", "description": f"text to motion: {prompt}",
+               "units": [{"skill": "text_to_motion", "condition": condition, "terminate": {"kind": "duration", "seconds": seconds}}]}
+    folder = out.with_suffix("")
+    folder.mkdir(parents=True, exist_ok=True)
+    program_file = folder / "program.yaml"
+    program_file.write_text(yaml.safe_dump(program, sort_keys=False))
+    exec_program(program_file=program_file, out=folder, episodes=1, seed=0, video=True, backend="mujoco",
+                 max_unit_seconds=seconds + 1.0, skills=skills, library=library)
+    shutil.copyfile(folder / "run.mp4", out)
+    console.print(f"wrote {out} (program, recording and results in {folder})", highlight=False)

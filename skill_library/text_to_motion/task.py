@@ -1,0 +1,227 @@
+"""The text-to-motion training task: Motion Intuition Distillation (paper §F^t2m, MID).
+
+An episode follows one captioned clip. The student sees the proprioception, the previous action,
+six history frames (``memory``) and the caption's embedding (``goal``), never the reference; the
+frozen tracker that labels its states sees the reference future (``privileged``: the K tracking
+goal frames). How an episode starts:
+
+- ``rsi`` (p = 0.7): a uniform frame of the target clip, with the clip's own preceding frames as history;
+- ``rmi`` (p = 0.2): the terminal frame of another clip, with the end of that clip as history, and the
+  target clip from its first frame;
+- ``first`` (otherwise): the target clip's first frame, the history that frame repeated;
+- ``neutral`` (evaluation only, asked for by ``options["mode"]``): the standing pose at the origin.
+
+The target clip is turned and moved so that its reference starts where and facing how the
+character starts (position and heading), so the teacher's labels are meaningful; its furniture
+moves with it. Episodes end early when any body strays ``termination_distance`` from that
+reference, and at the clip's end. The reward is the tracking reward against it (logged; DAgger
+does not use it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from hetskills_runtime.character import rotations as R
+from hetskills_runtime.character.skeleton import NUM_DOFS
+from hetskills_runtime.constants import FUTURE_FRAMES, TERMINATION_DISTANCE
+from hetskills_runtime.env.task import EpisodeStart, TaskStep
+from hetskills_runtime.motion.library import MotionLibrary, MotionState
+from hetskills_runtime.sim.backend import HumanoidState, SimReadout, reference_to_sim_state
+from hetskills_runtime.sim.clip_scene import ClipFurniture
+from hetskills_runtime.sim.observations import GOAL_FRAME_DIM, PROPRIO_DIM, proprioception
+from skill_library.tracking.goal import align_reference, tracking_goal
+from skill_library.tracking.rewards import TrackingRewardConfig
+from skill_library.tracking.task import place_furniture, restart_references, rows, tracking_reward_and_errors
+
+from .history import StateHistory
+
+MODES = ("first", "rsi", "rmi", "neutral")
+
+
+@dataclass
+class TextToMotionTaskConfig:
+    rsi_probability: float = 0.7
+    rmi_probability: float = 0.2
+    termination_distance: float = TERMINATION_DISTANCE  # m, any body against the aligned reference
+    future_frames: int = FUTURE_FRAMES  # the teacher's K
+    history_window: int = 60  # control steps of history kept (2 s)
+    history_frames: int = 6  # frames of it the student sees
+    init_height_offset: float = 0.01
+    end_at_clip_end: bool = True
+    reward: TrackingRewardConfig = TrackingRewardConfig()
+
+
+@dataclass
+class CaptionEmbeddings:
+    """Every caption's embedding, grouped by clip: ``vectors[first[c] : first[c] + count[c]]`` are clip c's."""
+
+    vectors: Tensor  # (total captions, 384)
+    first: Tensor  # (C,) long
+    count: Tensor  # (C,) long
+
+    @classmethod
+    def of(cls, captions: list[list[str]], encode) -> "CaptionEmbeddings":
+        """``encode(list[str]) -> (n, 384)`` over every clip's captions (each clip needs at least one)."""
+        empty = [i for i, c in enumerate(captions) if not c]
+        if empty:
+            raise ValueError(f"{len(empty)} clip(s) have no caption (e.g. index {empty[0]}); the text-to-motion set needs one each")
+        flat = [s for c in captions for s in c]
+        count = torch.tensor([len(c) for c in captions])
+        return cls(encode(flat).float(), torch.cumsum(count, 0) - count, count)
+
+    def sample(self, clips: Tensor, generator: torch.Generator) -> Tensor:
+        pick = (torch.rand(len(clips), generator=generator) * self.count[clips]).long()
+        return self.vectors[self.first[clips] + pick]
+
+
+def neutral_state(n: int, height: float) -> HumanoidState:
+    rot = torch.zeros(n, 4)
+    rot[:, 0] = 1
+    pos = torch.tensor([[0.0, 0.0, height]]).repeat(n, 1)
+    zeros = torch.zeros(n, NUM_DOFS)
+    return HumanoidState(pos, rot, torch.zeros(n, 3), torch.zeros(n, 3), zeros, zeros.clone())
+
+
+def alignment(start_root_pos: Tensor, start_root_rot: Tensor, ref: MotionState) -> tuple[Tensor, Tensor]:
+    """(yaw (n,), shift (n, 2)) that turn and move ``ref`` so its root starts at the start state's
+    position (horizontally) and heading."""
+    yaw = R.heading_angle(start_root_rot) - R.heading_angle(ref.root_rot)
+    axis = torch.tensor([0.0, 0.0, 1.0]).expand(yaw.shape + (3,))
+    turned = R.quat_rotate(R.quat_from_axis_and_angle(axis, yaw), ref.root_pos)
+    return yaw, start_root_pos[:, :2] - turned[:, :2]
+
+
+class TextToMotionTask:
+    def __init__(self, library: MotionLibrary, captions: CaptionEmbeddings, config: TextToMotionTaskConfig | None = None):
+        self.cfg = config or TextToMotionTaskConfig()
+        self.library = library
+        self.captions = captions
+        self.furniture = ClipFurniture([e.scene for e in library.entries])
+        self.refs: list[MotionState] = []
+
+    def observation_sizes(self) -> dict[str, int]:
+        return {"proprioception": PROPRIO_DIM, "goal": 2 * self.captions.vectors.shape[1],
+                "memory": self.cfg.history_frames * PROPRIO_DIM, "privileged": self.cfg.future_frames * GOAL_FRAME_DIM}
+
+    def scene(self):
+        return self.furniture if self.furniture.count else None
+
+    def bind(self, env) -> None:
+        self.env = env
+        n = env.num_envs
+        self.history = StateHistory(n, PROPRIO_DIM, self.cfg.history_window, self.cfg.history_frames)
+        self.yaw, self.shift = torch.zeros(n), torch.zeros(n, 2)
+        self.text = torch.zeros(n, self.captions.vectors.shape[1])
+        self.last_proprio = torch.zeros(n, PROPRIO_DIM)
+
+    # -- episodes --------------------------------------------------------------------------
+    def _modes(self, n: int) -> Tensor:
+        """0 first, 1 rsi, 2 rmi per env (index into MODES)."""
+        u = torch.rand(n, generator=self.env.generator)
+        cfg = self.cfg
+        return torch.where(u < cfg.rmi_probability, 2, torch.where(u < cfg.rmi_probability + cfg.rsi_probability, 1, 0))
+
+    def start(self, ids: Tensor, options: dict | None) -> EpisodeStart:
+        env, lib, options, n = self.env, self.library, options or {}, len(ids)
+        g = env.generator
+        clips = torch.as_tensor(options["clip"], dtype=torch.long) if "clip" in options else torch.randint(len(lib), (n,), generator=g)
+        if "mode" in options:
+            modes = torch.full((n,), MODES.index(options["mode"]), dtype=torch.long)
+        else:
+            modes = self._modes(n)
+        dt = env.dt
+        span = (lib.durations[clips] - self.cfg.future_frames * dt).clamp_min(0.0)
+        fps = lib.fps[clips].double()
+        frame = (torch.rand(n, generator=g, dtype=torch.float64) * span.double() * fps).floor()
+        times = torch.where(modes == 1, frame / fps, torch.zeros(n, dtype=torch.float64))
+        if "time" in options:
+            times = torch.as_tensor(options["time"], dtype=torch.float64)
+        # Where the character starts and what history it remembers: the target itself, another clip's end, or standing.
+        other = torch.randint(len(lib), (n,), generator=g)
+        source_clip = torch.where(modes == 2, other, clips)
+        source_time = torch.where(modes == 2, lib.durations[other].double(), times)
+        back = torch.arange(self.cfg.history_window, 0, -1, dtype=torch.float64) * dt  # oldest first
+        past = lib.state(source_clip.repeat_interleave(len(back)), (source_time[:, None] - back).clamp_min(0.0).reshape(-1))
+        frames = proprioception(past.body_pos, past.body_rot, past.body_vel, past.body_angvel).reshape(n, len(back), PROPRIO_DIM)
+        start_ref = lib.state(source_clip, source_time)
+        state = reference_to_sim_state(start_ref, self.cfg.init_height_offset)
+        state = HumanoidState(*(t.clone() for t in (state.root_pos, state.root_rot, state.root_vel, state.root_angvel,
+                                                    state.hinge_pos, state.hinge_vel)))
+        neutral = modes == 3
+        if neutral.any():
+            standing = neutral_state(int(neutral.sum()), env.model.standing_height)
+            for name in ("root_pos", "root_rot", "root_vel", "root_angvel", "hinge_pos", "hinge_vel"):
+                getattr(state, name)[neutral] = getattr(standing, name)
+        now = proprioception(start_ref.body_pos, start_ref.body_rot, start_ref.body_vel, start_ref.body_angvel)
+        if neutral.any():
+            now[neutral] = standing_proprioception(int(neutral.sum()), env.model.standing_height)
+            frames[neutral] = now[neutral][:, None].expand(-1, len(back), -1)
+        first = modes == 0
+        if first.any():  # before the first frame there is nothing: that frame, repeated
+            frames[first] = now[first][:, None].expand(-1, len(back), -1)
+        target = lib.state(clips, times)
+        yaw, shift = alignment(state.root_pos, state.root_rot, target)
+        on_target = (modes == 0) | (modes == 1)
+        yaw[on_target], shift[on_target] = 0.0, 0.0  # started on the reference itself: no turn, no move
+        self.yaw[ids], self.shift[ids] = yaw, shift
+        self.history.fill(ids, frames)
+        self.last_proprio[ids] = now
+        if "caption" in options:  # which of each clip's captions (evaluation); else one drawn per episode
+            self.text[ids] = self.captions.vectors[self.captions.first[clips] + torch.as_tensor(options["caption"], dtype=torch.long)]
+        else:
+            self.text[ids] = self.captions.sample(clips, g)
+        self.refs = restart_references(self.refs, self._references(clips, times, yaw, shift), ids, env.num_envs)
+        place_furniture(self.furniture, env, ids, clips, self.yaw, self.shift)
+        return EpisodeStart(state, state.hinge_pos.clone(), times, {"clip": clips, "mode": modes})
+
+    def _references(self, clips: Tensor, times: Tensor, yaw: Tensor, shift: Tensor) -> list[MotionState]:
+        """The aligned target references at ``times + k dt``, k = 0..K, in one library query."""
+        steps, dt, n = self.cfg.future_frames + 1, self.env.dt, len(clips)
+        both = self.library.state(clips.repeat(steps), torch.cat([times + k * dt for k in range(steps)]))
+        both = align_reference(both, yaw.repeat(steps), shift.repeat(steps, 1))
+        return [rows(both, slice(k * n, (k + 1) * n)) for k in range(steps)]
+
+    def observe(self, readout, index: Tensor | None = None) -> dict[str, Tensor]:
+        state = readout if index is None else rows(readout, index)
+        refs = self.refs[1:] if index is None else [rows(r, index) for r in self.refs[1:]]
+        teacher = tracking_goal(state, refs)
+        memory = self.history.sample() if index is None else self.history.sample()[index]
+        text = self.text if index is None else self.text[index]
+        return {"proprioception": teacher["proprioception"], "goal": torch.cat([text, text], -1), "memory": memory,
+                "privileged": teacher["goal"]}
+
+    def end(self, episode: dict[str, Tensor], terminated: Tensor) -> None:
+        pass
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass
+
+    # -- stepping ----------------------------------------------------------------------------
+    def evaluate(self, r: SimReadout, actions: Tensor, prev_action: Tensor) -> TaskStep:
+        env = self.env
+        self.history.push(self.last_proprio)
+        self.last_proprio = proprioception(r.body_pos, r.body_rot, r.body_vel, r.body_angvel)
+        self.refs = self._references(env.episode["clip"], env.time, self.yaw, self.shift)
+        reward, terms, worst, mean = tracking_reward_and_errors(self.cfg.reward, r, self.refs[0], actions, prev_action)
+        terminated = worst > self.cfg.termination_distance
+        truncated = env.time >= self.library.durations[env.episode["clip"]] - 1e-6
+        if not self.cfg.end_at_clip_end:
+            truncated = torch.zeros_like(truncated)
+        return TaskStep(reward, terms, terminated, truncated, {"mean_body_error": mean})
+
+
+def standing_proprioception(n: int, height: float) -> Tensor:
+    """(n, 289) proprioception of the neutral standing pose, at rest: every body unrotated (the rest pose
+    of zero hinge angles), no velocity, the pelvis at ``height``."""
+    pos = torch.zeros(n, 24, 3)
+    pos[:, 0, 2] = height
+    rot = torch.zeros(n, 24, 4)
+    rot[..., 0] = 1
+    return proprioception(pos, rot, torch.zeros(n, 24, 3), torch.zeros(n, 24, 3))
