@@ -54,7 +54,7 @@ def test_defaults_and_group_sizes():
     cfg = TextToMotionEncoderConfig()
     assert cfg.to_dict() == dict(
         num_parts=2, latent_dim=64, token_dim=256, layers=2, heads=4, feedforward=512, text_dim=384,
-        history_frames=6, history_window=60, activation="gelu",
+        history_frames=6, history_window=60, activation="gelu", residual_future=False, future_dim=2 * 576,
     )
     assert TextToMotionEncoder.condition == "text_to_motion"
     assert observation_sizes(cfg) == {"proprioception": 289, "goal": 768, "history": 69, "memory": 6 * 289}

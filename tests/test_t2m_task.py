@@ -152,3 +152,19 @@ def test_a_text_to_motion_unit_runs_in_the_executor_with_its_prompts(tmp_path):
     torch.testing.assert_close(condition.text[1], torch.cat([arm, body]))
     outcomes = executor.run()
     assert [(o.ended_by, o.success) for o in outcomes] == [("duration", True)] * 2
+
+
+def test_the_residual_ablation_lets_the_student_see_the_reference_future(library, tmp_path):
+    from training.stages.text_to_motion import TextToMotionStage, load_t2m_config
+
+    skills = export_untrained_tracking(tmp_path / "skills")
+    tiny = {"skills": str(skills), "env.num_envs": 2, "algorithm.steps_per_env": 2, "algorithm.minibatches": 1, "algorithm.epochs": 1,
+            "model.encoder.token_dim": 16, "model.encoder.heads": 2, "model.encoder.feedforward": 16, "model.encoder.layers": 1,
+            "model.encoder.residual_future": True, "runner.out": str(tmp_path / "run")}
+    stage = TextToMotionStage(load_t2m_config(None, tiny), library, encode=fake_encode)
+    stage.train(1)
+    assert "privileged" in stage.distill.storage.obs  # stored for the student, which reads it
+    obs = stage.env.observe()
+    z = stage.policy.encoder(obs)
+    moved = {**obs, "privileged": obs["privileged"] + 1.0}
+    assert not torch.equal(stage.policy.encoder(moved)["arm"], z["arm"])

@@ -19,6 +19,10 @@ the normalised ``(s_t, a_{t-1})``, the language token a projection of that part'
 of one normalised history frame; learned positional embeddings (one per token position) are
 added. The state token's output goes through a LayerNorm and a linear head to ``z_p``.
 
+``residual_future`` (the paper's "w/ residual" ablation, off by default) adds to each part's latent
+an MLP of the reference future (the ``privileged`` group: the K tracking goal frames), the
+shortcut that MID removes; the paper reports it collapses to 0% success.
+
 Input normalisation is two :class:`~hetskills_runtime.normalizer.RunningNorm`: ``state_norm``
 over ``[s_t, a_{t-1}]`` and ``history_norm`` shared by the history frames; both update only
 through :meth:`TextToMotionEncoder.update_normalizers` and persist in the state dict.
@@ -34,7 +38,7 @@ from torch import Tensor, nn
 
 from hetskills_runtime.character.skeleton import NUM_DOFS, part_dof_indices
 from hetskills_runtime.normalizer import RunningNorm
-from hetskills_runtime.sim.observations import PROPRIO_DIM
+from hetskills_runtime.sim.observations import GOAL_FRAME_DIM, PROPRIO_DIM
 
 __all__ = [
     "MEMORY_GROUP",
@@ -58,6 +62,8 @@ class TextToMotionEncoderConfig:
     history_frames: int = 6
     history_window: int = 60
     activation: str = "gelu"  # or "relu"
+    residual_future: bool = False  # ablation: a residual branch over the reference future (``privileged``)
+    future_dim: int = 2 * GOAL_FRAME_DIM  # size of that group (K = 2 tracking goal frames)
 
     def __post_init__(self) -> None:
         part_dof_indices(self.num_parts)  # raises on an unknown split
@@ -79,12 +85,15 @@ class TextToMotionEncoderConfig:
 def observation_sizes(config: TextToMotionEncoderConfig | None = None) -> dict[str, int]:
     """Size of every observation group the encoder reads."""
     cfg = config or TextToMotionEncoderConfig()
-    return {
+    sizes = {
         "proprioception": PROPRIO_DIM,
         "goal": cfg.num_parts * cfg.text_dim,
         "history": NUM_DOFS,
         MEMORY_GROUP: cfg.history_frames * PROPRIO_DIM,
     }
+    if cfg.residual_future:
+        sizes["privileged"] = cfg.future_dim
+    return sizes
 
 
 class _PartTransformer(nn.Module):
@@ -123,6 +132,10 @@ class TextToMotionEncoder(nn.Module):
         self.state_norm = RunningNorm(PROPRIO_DIM + NUM_DOFS)
         self.history_norm = RunningNorm(PROPRIO_DIM)
         self.encoders = nn.ModuleDict({p: _PartTransformer(cfg) for p in self.part_names})
+        if cfg.residual_future:
+            self.future_norm = RunningNorm(cfg.future_dim)
+            self.residuals = nn.ModuleDict({p: nn.Sequential(nn.Linear(cfg.future_dim, cfg.token_dim), nn.SiLU(),
+                                                             nn.Linear(cfg.token_dim, cfg.latent_dim)) for p in self.part_names})
 
     def observation_sizes(self) -> dict[str, int]:
         return observation_sizes(self.config)
@@ -147,10 +160,16 @@ class TextToMotionEncoder(nn.Module):
         self._check(obs)
         self.state_norm.update(self._state(obs))
         self.history_norm.update(self._frames(obs).reshape(-1, PROPRIO_DIM))
+        if self.config.residual_future:
+            self.future_norm.update(obs["privileged"])
 
     def forward(self, obs: Mapping[str, Tensor]) -> dict[str, Tensor]:
         self._check(obs)
         state = self.state_norm(self._state(obs))
         frames = self.history_norm(self._frames(obs))
         text = obs["goal"].reshape(state.shape[0], self.config.num_parts, self.config.text_dim)
-        return {p: enc(state, text[:, i], frames) for i, (p, enc) in enumerate(self.encoders.items())}
+        z = {p: enc(state, text[:, i], frames) for i, (p, enc) in enumerate(self.encoders.items())}
+        if self.config.residual_future:
+            future = self.future_norm(obs["privileged"])
+            z = {p: z[p] + self.residuals[p](future) for p in z}
+        return z

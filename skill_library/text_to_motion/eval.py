@@ -86,7 +86,7 @@ def evaluate_t2m(policy, library: MotionLibrary, captions: CaptionEmbeddings, *,
             faulted = torch.zeros(n, dtype=torch.bool)
             positions = []
             for k in range(max(steps)):
-                action, _ = policy(_student_view(obs))
+                action, _ = policy(obs if getattr(policy.encoder.config, "residual_future", False) else _student_view(obs))
                 obs, _, _, _, info = env.step(action)
                 errors[k] = info["mean_body_error"]
                 faulted |= info["faulted"]

@@ -119,9 +119,11 @@ class Distill:
         generator: torch.Generator | None = None,
         teacher_view: Callable | None = None,
         after_update: Callable | None = None,
+        student_sees_privileged: bool = False,
     ):
         self.student, self.teacher, self.cfg, self.num_parts = student, teacher, cfg, num_parts
         self.teacher_view, self.after_update = teacher_view, after_update
+        self.student_sees_privileged = student_sees_privileged  # an ablation's shortcut (e.g. t2m "w/ residual")
         for module in frozen:
             freeze(module)
         if isinstance(teacher, nn.Module):
@@ -149,7 +151,7 @@ class Distill:
         reference future) is stored, with the student's inputs (``obs`` less its ``privileged`` group)."""
         if teacher_obs is None:
             teacher_obs = self.teacher_view(obs) if self.teacher_view is not None else obs
-        if isinstance(obs, dict) and "privileged" in obs:
+        if isinstance(obs, dict) and "privileged" in obs and not self.student_sees_privileged:
             obs = type(obs)({k: v for k, v in obs.items() if k != "privileged"})
         action, z = self.student(obs)
         label = self.teacher(teacher_obs)

@@ -103,12 +103,14 @@ class TextToMotionStage:
         captions = CaptionEmbeddings.of([e.captions for e in library.entries], encode)
         self.env = BatchedEnv(TextToMotionTask(library, captions, cfg.task), cfg.env, seed=cfg.seed + 1000 * rank)
         self.policy = TextToMotionPolicy(TextToMotionEncoder(cfg.model.encoder), decoder)
-        sizes = {k: v for k, v in self.env.observation_sizes.items() if k != "privileged"}
+        residual = cfg.model.encoder.residual_future
+        sizes = {k: v for k, v in self.env.observation_sizes.items() if k != "privileged" or residual}
         self.generator = torch.Generator().manual_seed(cfg.seed + 17 * rank)
         latents = decoder.config.num_parts * decoder.config.latent_dim
         self.distill = Distill(self.policy, self.teacher, cfg.algorithm, cfg.env.num_envs, sizes, NUM_DOFS, latents,
                                num_parts=decoder.config.num_parts, frozen=[decoder], generator=self.generator,
-                               teacher_view=teacher_view, after_update=self.policy.encoder.update_normalizers)
+                               teacher_view=teacher_view, after_update=self.policy.encoder.update_normalizers,
+                               student_sees_privileged=residual)
         config = {**asdict(cfg), "decoder_fingerprint": self.decoder_fingerprint}
         self.runner = OnPolicyRunner(self.env, self.distill, cfg.runner, config, self.generator, check_resume=self._check_decoder)
 
