@@ -259,3 +259,14 @@ def test_reads_an_observation_mapping():
     z = enc(Observation(obs))
     assert Observation(obs).sizes() == {k: observation_sizes(enc.config)[k] for k in Observation(obs)}
     assert all(torch.equal(z[p], enc(obs)[p]) for p in z)
+
+
+def test_the_shortcut_last_layer_gives_the_full_transformers_state_token():
+    from skill_library.text_to_motion.encoder import _PartTransformer
+
+    torch.manual_seed(0)
+    part = _PartTransformer(TextToMotionEncoderConfig(token_dim=32, heads=4, feedforward=64, layers=2)).eval()
+    state, text, history = torch.randn(5, 289 + 69), torch.randn(5, 384), torch.randn(5, 6, 289)
+    tokens = torch.cat([part.state_proj(state)[:, None], part.text_proj(text)[:, None], part.history_proj(history)], 1) + part.position
+    full = part.head(part.out_norm(part.transformer(tokens)[:, 0]))
+    torch.testing.assert_close(part(state, text, history), full, atol=1e-5, rtol=1e-5)

@@ -118,8 +118,22 @@ class _PartTransformer(nn.Module):
         tokens = torch.cat(
             [self.state_proj(state).unsqueeze(1), self.text_proj(text).unsqueeze(1), self.history_proj(history)], dim=1
         )
-        h = self.transformer(tokens + self.position)
-        return self.head(self.out_norm(h[:, 0]))
+        h = tokens + self.position
+        *first, last = self.transformer.layers
+        for layer in first:
+            h = layer(h)
+        return self.head(self.out_norm(_state_token_of_last_layer(last, h)))
+
+
+def _state_token_of_last_layer(layer: nn.TransformerEncoderLayer, h: Tensor) -> Tensor:
+    """The last (pre-norm) layer's output at the state token alone: the other tokens serve only as
+    keys and values there, so their queries and feed-forward are skipped (the same numbers as
+    ``layer(h)[:, 0]`` to float rounding, about a third less work in training)."""
+    x = layer.norm1(h)
+    attended, _ = layer.self_attn(x[:, :1], x, x, need_weights=False)
+    state = h[:, :1] + layer.dropout1(attended)
+    state = state + layer._ff_block(layer.norm2(state))
+    return state[:, 0]
 
 
 class TextToMotionEncoder(nn.Module):
