@@ -114,6 +114,22 @@ def test_build_cuts_a_long_take_into_segments_that_name_it_and_reuses_them(tmp_p
     assert [e.id for e in again.entries] == [e.id for e in entries]
 
 
+
+def test_a_rebuild_with_other_segment_lengths_cuts_the_take_again(tmp_path, monkeypatch):
+    from hetskills_runtime.motion import sources
+
+    clips = tmp_path / "src" / SAMP_UNIHSI / "clips"
+    clips.mkdir(parents=True)
+    write_skeleton_motion(clips / "reach_test_001_reaching_001_reaching.npy", frames=25 * 30 + 1)
+    library = tmp_path / "lib"
+    first = build_library(BuildConfig(tmp_path / "src", library, workers=1))
+    assert len(first.entries) == 3 and first.entries[0].tags["segments"] == f"{sources.SEGMENT_SECONDS:g}/1"
+    monkeypatch.setattr(sources, "SEGMENT_SECONDS", 6.0)
+    again = build_library(BuildConfig(tmp_path / "src", library, workers=1))
+    assert again.built == ["samp_reach_reach_test"] and not again.reused
+    assert len(again.entries) == 5 and all(e.duration <= 6.0 + 1e-6 for e in again.entries)
+
+
 @pytest.fixture(scope="module")
 def sitting_clip():
     path = DATA / SAMP_UNIHSI / "clips" / "chair_mo.npy"

@@ -164,6 +164,8 @@ def import_file(sf: SourceFile, library: Path, fps: float, cfg: RetargetConfig, 
     tags = dict(sf.tags, source_sha1=file_digest(sf.path), importer_version=str(IMPORTER_VERSION))
     if sf.kind == "bvh" and _up_axis(sf) != "y":
         tags["up"] = _up_axis(sf)  # a rebuild with another up axis re-imports the file
+    if sf.segment_seconds:
+        tags["segments"] = segmenting(sf)  # a rebuild with other segment lengths re-cuts the take
     if sf.fit_scene:
         from .scene_fit import SCENE_FIT_VERSION, fit_scene
 
@@ -240,6 +242,11 @@ def _in_processes(
             pool.shutdown(wait=True, cancel_futures=True)
 
 
+def segmenting(sf: SourceFile) -> str | None:
+    """How a source's long take is cut (``"<max s>/<overlap s>"``), None when it is not."""
+    return f"{sf.segment_seconds:g}/{sf.segment_overlap:g}" if sf.segment_seconds else None
+
+
 def _reusable(entries: list[ClipEntry], sf: SourceFile, library: Path, fps: float) -> bool:
     try:
         digest = file_digest(sf.path)
@@ -257,6 +264,7 @@ def _reusable(entries: list[ClipEntry], sf: SourceFile, library: Path, fps: floa
         and (library / entry.file).is_file()
         and entry.tags.get("source_sha1") == digest
         and entry.tags.get("up", "y") == up
+        and entry.tags.get("segments") == segmenting(sf)
         for entry in entries
     )
 
