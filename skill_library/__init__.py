@@ -12,7 +12,9 @@ SHIPPED_CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
 def register_skills(register, add_shipped_dir) -> None:
     from .text_to_motion.skill import TextToMotionSkill
     from .tracking import TrackingSkill
+    from .vr_tracking.skill import VRTrackingSkill
 
     register(TrackingSkill())
     register(TextToMotionSkill())
+    register(VRTrackingSkill())
     add_shipped_dir(SHIPPED_CHECKPOINTS)

@@ -224,7 +224,7 @@ def test_split_lafan1_subject_5_and_samp_ten_percent_per_kind(discovered):
     lafan = [f for f in discovered if f.dataset == "lafan1"]
     assert {f.clip_id for f in lafan if f.split == "test"} == {
         "lafan_fallAndGetUp1_subject5", "lafan_ground1_subject5", "lafan_obstacles1_subject5"}
-    assert all(f.segment_seconds == 10.0 and f.segment_overlap == 1.0 for f in lafan)
+    assert all(f.segment_seconds == 9.0 and f.segment_overlap == 1.0 for f in lafan)
     samp = [f for f in discovered if f.dataset == "samp-unihsi"]
     assert Counter(f.tags["content"] for f in samp) == {"sit": 39, "lie_down": 18, "reach": 11}
     for content, count in (("sit", 4), ("lie_down", 2), ("reach", 1)):

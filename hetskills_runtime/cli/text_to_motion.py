@@ -46,9 +46,17 @@ def eval_t2m(
     console.print(f"generating {len(lib)} {split} clips from their captions (first frame and neutral starts)", highlight=False)
     result = evaluation.evaluate_t2m(policy, lib, captions, sim=policy.sim_config)
     console.print(evaluation.success_table(result, f"text-to-motion, {split} split ({len(lib)} clips)"))
+    retrieval = {}
+    try:
+        retrieval = evaluation.retrieval_rows(result, lib, captions)
+    except FileNotFoundError as exc:  # no shipped evaluator
+        console.print(f"retrieval: skipped ({str(exc).splitlines()[0]})", highlight=False)
+    for name, row in retrieval.items():
+        console.print(f"retrieval, {name}: " + ", ".join(f"R@{k} {row[f'R@{k}']:.3f}" for k in (1, 2, 3, 5)) + f", MedR {row['MedR']:.2f}",
+                      highlight=False)
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(result.to_dict(), indent=1))
+        json_out.write_text(json.dumps({**result.to_dict(), "retrieval": retrieval}, indent=1, default=float))
         console.print(f"wrote {json_out}")
 
 

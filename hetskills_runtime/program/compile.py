@@ -16,7 +16,7 @@ from pathlib import Path
 from torch import nn
 
 from ..motion.library import Manifest
-from .models import Program, TrackingUnit
+from .models import Program
 
 
 class CompileError(ValueError):
@@ -78,11 +78,16 @@ def _at(program: Program, path: tuple) -> str:
     return f"{where} {format_path(path)}" if where else format_path(path)
 
 
+def _plays_a_clip(unit) -> bool:
+    """A unit whose condition plays a clip of the library or a file (tracking, VR tracking, ...)."""
+    return hasattr(unit.condition, "clip") and hasattr(unit.condition, "file")
+
+
 def _clip_refs(program: Program) -> list[tuple[tuple, str]]:
     """(data path, clip id) of every library clip the units name."""
     refs = []
     for i, unit in enumerate(program.units):
-        if isinstance(unit, TrackingUnit) and unit.condition.file is None:
+        if _plays_a_clip(unit) and unit.condition.file is None:
             refs.append((("units", i, "condition", "clip"), unit.condition.clip))
         spawn = unit.initialization.spawn
         pose = getattr(spawn, "pose", None) if spawn is not None else None
@@ -97,7 +102,7 @@ def clip_problems(program: Program, library_dir: Path | None = None) -> tuple[li
     from ..motion.build import default_library_dir
 
     library_dir = Path(library_dir or default_library_dir())
-    files = [i for i, u in enumerate(program.units) if isinstance(u, TrackingUnit) and u.condition.file is not None]
+    files = [i for i, u in enumerate(program.units) if _plays_a_clip(u) and u.condition.file is not None]
     problems = [f"{_at(program, ('units', i, 'condition', 'file'))}: clip files are not supported by the executor yet; "
                 "import the file into a library" for i in files]
     refs = _clip_refs(program)

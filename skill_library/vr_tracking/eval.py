@@ -1,0 +1,151 @@
+"""Evaluate the VR tracking skill: success on the tracked points, full-body MPJPE (paper Table "VR").
+
+Every clip of a library is followed from its first frame to its end with the deterministic
+policy (the sparse goal of the next reference frame). A clip *fails* when the mean position error
+of the head and both hands (the tracked points) against the reference exceeds
+``failure_distance`` (0.5 m, the paper's VR criterion) at any frame, or the simulation faults.
+Reported per clip and over the library (frame-weighted): the tracked points' mean error, MPJPE
+over all 24 bodies (mm; the lower body is underdetermined, so it is a reconstruction error, not
+the success measure), and the tracking skill's full-body criterion (mean body error <= 0.5 m at
+every frame) for comparison. ``frames`` = ``ceil(duration / dt)`` control steps.
+
+Clips run in chunks of ``num_envs`` environments (the last one padded with its first clip),
+the policy on rows of the tracking evaluation's fixed batch size, on one torch thread.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import torch
+
+from hetskills_runtime.constants import FAILURE_DISTANCE
+from hetskills_runtime.env.batched import EnvConfig
+from hetskills_runtime.motion.library import MotionLibrary
+from hetskills_runtime.sim.model import SimConfig
+from skill_library.tracking.eval import _act
+
+from .task import VRTrackingTaskConfig, make_vr_env
+
+
+@dataclass
+class VRClipResult:
+    clip_id: str
+    frames: int
+    success: bool  # tracked points within failure_distance at every frame, no fault
+    tracked_mm: float  # mean over frames of the head and hands' mean position error
+    mpjpe_mm: float  # mean over frames of the mean body position error (24 bodies)
+    max_tracked_error_m: float
+    max_body_error_m: float
+    body_success: bool  # the full-body criterion (tracking's): mean body error <= failure_distance at every frame
+    faulted: bool = False
+
+
+def _weighted(values: list[float], frames: list[int]) -> float:
+    total = sum(frames)
+    return sum(v * f for v, f in zip(values, frames)) / total if total else float("nan")
+
+
+@dataclass
+class VREval:
+    clips: list[VRClipResult]
+    wall_time_s: float
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def success_rate(self) -> float:
+        return sum(c.success for c in self.clips) / len(self.clips) if self.clips else float("nan")
+
+    @property
+    def body_success_rate(self) -> float:
+        return sum(c.body_success for c in self.clips) / len(self.clips) if self.clips else float("nan")
+
+    @property
+    def tracked_mm(self) -> float:
+        return _weighted([c.tracked_mm for c in self.clips], [c.frames for c in self.clips])
+
+    @property
+    def mpjpe_mm(self) -> float:
+        return _weighted([c.mpjpe_mm for c in self.clips], [c.frames for c in self.clips])
+
+    def to_dict(self) -> dict:
+        def clean(x):
+            return None if isinstance(x, float) and not math.isfinite(x) else x
+
+        summary = {"success_rate": self.success_rate, "body_success_rate": self.body_success_rate,
+                   "tracked_mm": self.tracked_mm, "mpjpe_mm": self.mpjpe_mm}
+        return {**{k: clean(v) for k, v in summary.items()}, "clips": [{k: clean(v) for k, v in asdict(c).items()} for c in self.clips],
+                "wall_time_s": self.wall_time_s, "extra": self.extra}
+
+    def summary(self) -> str:
+        ok = sum(c.success for c in self.clips)
+        return (f"VR tracking: success {100 * self.success_rate:.1f}% ({ok}/{len(self.clips)} clips, head and hands within "
+                f"{self.extra.get('failure_distance', FAILURE_DISTANCE):g} m), tracked points {self.tracked_mm:.1f} mm, "
+                f"MPJPE {self.mpjpe_mm:.1f} mm (full-body success {100 * self.body_success_rate:.1f}%); {self.wall_time_s:.1f} s")
+
+
+@torch.no_grad()
+def evaluate_vr(policy, library: MotionLibrary, *, num_envs: int = 32, backend: str = "mujoco", sim: SimConfig | None = None,
+                failure_distance: float = FAILURE_DISTANCE, progress=None) -> VREval:
+    """Follow every clip of ``library`` from its first frame (see the module doc); ``policy(obs) -> (action, z)``;
+    ``sim`` defaults to ``policy.sim_config`` (set by :func:`policy_from_skills`), else :class:`SimConfig`."""
+    begin = time.perf_counter()
+    was_training = policy.training
+    policy.eval()
+    count = len(library)
+    n = max(1, min(num_envs, count))
+    sim = sim if sim is not None else getattr(policy, "sim_config", None) or SimConfig()
+    task = VRTrackingTaskConfig(rsi_probability=0.0, termination_distance=1e9, end_at_clip_end=False)
+    env = make_vr_env(library, EnvConfig(num_envs=n, backend=backend, max_episode_seconds=1e9, sim=sim), task)
+    frames = [max(1, math.ceil(float(d) / env.dt - 1e-6)) for d in library.durations]
+    results: list[VRClipResult] = []
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        for first in range(0, count, n):
+            clips = list(range(first, min(first + n, count)))
+            padded = clips + [clips[0]] * (n - len(clips))
+            obs = env.reset(None, {"clip": torch.tensor(padded), "time": torch.zeros(n)})
+            steps = max(frames[c] for c in clips)
+            tracked, body = torch.zeros(steps, n), torch.zeros(steps, n)
+            faulted = torch.zeros(n, dtype=torch.bool)
+            alive = torch.ones(steps, n, dtype=torch.bool)  # frames before a fault (a faulted env restarts elsewhere)
+            for k in range(steps):
+                action = _act(policy, {g: v for g, v in obs.items() if g != "privileged"}, 2)
+                obs, _, _, _, info = env.step(action)
+                faulted |= info["faulted"]
+                alive[k] = ~faulted
+                tracked[k], body[k] = info["tracked_error"], info["mean_body_error"]
+            for e, c in enumerate(clips):
+                keep = alive[: frames[c], e]
+                t, b = tracked[: frames[c], e][keep], body[: frames[c], e][keep]
+                max_t, max_b = (float(t.max()), float(b.max())) if len(t) else (0.0, 0.0)
+                bad = bool(faulted[e]) or not bool(torch.isfinite(t).all() and torch.isfinite(b).all())
+                results.append(VRClipResult(
+                    library.ids[c], int(keep.sum()), not bad and max_t <= failure_distance,
+                    float(t.mean() * 1000) if len(t) else 0.0, float(b.mean() * 1000) if len(b) else 0.0,
+                    max_t, max_b, not bad and max_b <= failure_distance, bool(faulted[e])))
+            if progress is not None:
+                progress(len(results), count)
+    finally:
+        env.close()
+        policy.train(was_training)
+        torch.set_num_threads(threads)
+    return VREval(results, time.perf_counter() - begin, {"num_envs": n, "backend": backend, "failure_distance": failure_distance})
+
+
+def policy_from_skills(root=None):
+    """The shared decoder and the VR tracking skill from a skill folder, checked to belong together."""
+    from hetskills_runtime.skills import check_compatible, load_decoder, load_skill
+    from hetskills_runtime.skills.registry import trained_sim_config
+
+    from .policy import VRTrackingPolicy
+
+    decoder, decoder_manifest = load_decoder(root, frozen=True)
+    encoder, manifest = load_skill("vr_tracking", root, frozen=True)
+    check_compatible(decoder_manifest, manifest)
+    policy = VRTrackingPolicy(encoder, decoder).eval()
+    policy.sim_config = trained_sim_config(decoder_manifest)
+    return policy
