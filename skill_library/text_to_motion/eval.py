@@ -161,3 +161,22 @@ def captioned_test_set(folder, split: str = "test", min_seconds: float = 2.0, ma
     cache = cache or default_text_cache(folder)
     captions = CaptionEmbeddings.of([e.captions for e in library.entries], lambda s: encoder.encode_cached(s, cache=cache))
     return library, captions
+
+
+@torch.no_grad()
+def retrieval_rows(result: T2MEval, library: MotionLibrary, captions: CaptionEmbeddings, evaluator=None) -> dict[str, dict]:
+    """R@1/2/3/5 and MedR (HumanML3D protocol, batches of 32) of the ground-truth clips and of the motion
+    generated from the neutral start, each against the clips' first captions, by the shipped evaluator."""
+    from .retrieval import load_evaluator, retrieval_metrics
+
+    model = evaluator or load_evaluator()
+    text = model.encode_text(captions.vectors[captions.first])
+    truth = [library.state([i] * library.clips[i].num_frames, torch.arange(library.clips[i].num_frames) / library.clips[i].fps).body_pos
+             for i in range(len(library))]
+    rows = {"ground truth": retrieval_metrics(model.encode_body_pos(truth, [float(f) for f in library.fps]), text)}
+    generated = [result.motions.get((e.id, "neutral")) for e in library.entries]
+    if all(m is not None for m in generated):
+        from hetskills_runtime.sim.model import SimConfig
+
+        rows["generated, neutral start"] = retrieval_metrics(model.encode_body_pos(generated, 1.0 / SimConfig().control_dt), text)
+    return rows
