@@ -10,6 +10,7 @@ SHIPPED_CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
 
 
 def register_skills(register, add_shipped_dir) -> None:
+    from .inbetweening.skill import InbetweeningSkill
     from .text_to_motion.skill import TextToMotionSkill
     from .tracking import TrackingSkill
     from .vr_tracking.skill import VRTrackingSkill
@@ -17,4 +18,5 @@ def register_skills(register, add_shipped_dir) -> None:
     register(TrackingSkill())
     register(TextToMotionSkill())
     register(VRTrackingSkill())
+    register(InbetweeningSkill())
     add_shipped_dir(SHIPPED_CHECKPOINTS)

@@ -129,17 +129,11 @@ def first_captions(library: MotionLibrary) -> list[str]:
 
 def policy_from_skills(root=None):
     """The shared decoder and the text-to-motion skill from a skill folder, checked to belong together."""
-    from hetskills_runtime.skills import check_compatible, load_decoder, load_skill
-    from hetskills_runtime.skills.registry import trained_sim_config
+    from skill_library.evaluation import distilled_policy
 
     from .policy import TextToMotionPolicy
 
-    decoder, decoder_manifest = load_decoder(root, frozen=True)
-    encoder, manifest = load_skill("text_to_motion", root, frozen=True)
-    check_compatible(decoder_manifest, manifest)
-    policy = TextToMotionPolicy(encoder, decoder).eval()
-    policy.sim_config = trained_sim_config(decoder_manifest)
-    return policy
+    return distilled_policy("text_to_motion", TextToMotionPolicy, root)
 
 
 def default_text_cache(library_folder) -> Path:

@@ -15,9 +15,8 @@ the policy on rows of the tracking evaluation's fixed batch size, on one torch t
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 
 import torch
 
@@ -25,6 +24,7 @@ from hetskills_runtime.constants import FAILURE_DISTANCE
 from hetskills_runtime.env.batched import EnvConfig
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.sim.model import SimConfig
+from skill_library.evaluation import ClipSetEval, clip_batches, control_steps, distilled_policy, evaluating, weighted_mean
 from skill_library.tracking.eval import _act
 
 from .task import VRTrackingTaskConfig, make_vr_env
@@ -43,41 +43,23 @@ class VRClipResult:
     faulted: bool = False
 
 
-def _weighted(values: list[float], frames: list[int]) -> float:
-    total = sum(frames)
-    return sum(v * f for v, f in zip(values, frames)) / total if total else float("nan")
-
-
 @dataclass
-class VREval:
-    clips: list[VRClipResult]
-    wall_time_s: float
-    extra: dict = field(default_factory=dict)
-
-    @property
-    def success_rate(self) -> float:
-        return sum(c.success for c in self.clips) / len(self.clips) if self.clips else float("nan")
-
+class VREval(ClipSetEval):
     @property
     def body_success_rate(self) -> float:
         return sum(c.body_success for c in self.clips) / len(self.clips) if self.clips else float("nan")
 
     @property
     def tracked_mm(self) -> float:
-        return _weighted([c.tracked_mm for c in self.clips], [c.frames for c in self.clips])
+        return weighted_mean([c.tracked_mm for c in self.clips], [c.frames for c in self.clips])
 
     @property
     def mpjpe_mm(self) -> float:
-        return _weighted([c.mpjpe_mm for c in self.clips], [c.frames for c in self.clips])
+        return weighted_mean([c.mpjpe_mm for c in self.clips], [c.frames for c in self.clips])
 
-    def to_dict(self) -> dict:
-        def clean(x):
-            return None if isinstance(x, float) and not math.isfinite(x) else x
-
-        summary = {"success_rate": self.success_rate, "body_success_rate": self.body_success_rate,
-                   "tracked_mm": self.tracked_mm, "mpjpe_mm": self.mpjpe_mm}
-        return {**{k: clean(v) for k, v in summary.items()}, "clips": [{k: clean(v) for k, v in asdict(c).items()} for c in self.clips],
-                "wall_time_s": self.wall_time_s, "extra": self.extra}
+    def summary_figures(self) -> dict:
+        return {"success_rate": self.success_rate, "body_success_rate": self.body_success_rate,
+                "tracked_mm": self.tracked_mm, "mpjpe_mm": self.mpjpe_mm}
 
     def summary(self) -> str:
         ok = sum(c.success for c in self.clips)
@@ -92,21 +74,15 @@ def evaluate_vr(policy, library: MotionLibrary, *, num_envs: int = 32, backend: 
     """Follow every clip of ``library`` from its first frame (see the module doc); ``policy(obs) -> (action, z)``;
     ``sim`` defaults to ``policy.sim_config`` (set by :func:`policy_from_skills`), else :class:`SimConfig`."""
     begin = time.perf_counter()
-    was_training = policy.training
-    policy.eval()
     count = len(library)
     n = max(1, min(num_envs, count))
     sim = sim if sim is not None else getattr(policy, "sim_config", None) or SimConfig()
     task = VRTrackingTaskConfig(rsi_probability=0.0, termination_distance=1e9, end_at_clip_end=False)
     env = make_vr_env(library, EnvConfig(num_envs=n, backend=backend, max_episode_seconds=1e9, sim=sim), task)
-    frames = [max(1, math.ceil(float(d) / env.dt - 1e-6)) for d in library.durations]
+    frames = control_steps(library.durations, env.dt)
     results: list[VRClipResult] = []
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        for first in range(0, count, n):
-            clips = list(range(first, min(first + n, count)))
-            padded = clips + [clips[0]] * (n - len(clips))
+    with evaluating(policy, env):
+        for clips, padded in clip_batches(count, n):
             obs = env.reset(None, {"clip": torch.tensor(padded), "time": torch.zeros(n)})
             steps = max(frames[c] for c in clips)
             tracked, body = torch.zeros(steps, n), torch.zeros(steps, n)
@@ -129,23 +105,11 @@ def evaluate_vr(policy, library: MotionLibrary, *, num_envs: int = 32, backend: 
                     max_t, max_b, not bad and max_b <= failure_distance, bool(faulted[e])))
             if progress is not None:
                 progress(len(results), count)
-    finally:
-        env.close()
-        policy.train(was_training)
-        torch.set_num_threads(threads)
     return VREval(results, time.perf_counter() - begin, {"num_envs": n, "backend": backend, "failure_distance": failure_distance})
 
 
 def policy_from_skills(root=None):
     """The shared decoder and the VR tracking skill from a skill folder, checked to belong together."""
-    from hetskills_runtime.skills import check_compatible, load_decoder, load_skill
-    from hetskills_runtime.skills.registry import trained_sim_config
-
     from .policy import VRTrackingPolicy
 
-    decoder, decoder_manifest = load_decoder(root, frozen=True)
-    encoder, manifest = load_skill("vr_tracking", root, frozen=True)
-    check_compatible(decoder_manifest, manifest)
-    policy = VRTrackingPolicy(encoder, decoder).eval()
-    policy.sim_config = trained_sim_config(decoder_manifest)
-    return policy
+    return distilled_policy("vr_tracking", VRTrackingPolicy, root)
