@@ -120,3 +120,17 @@ def test_vector_env_conforms(library):
     np.testing.assert_array_equal(env.reset(seed=7)[0], obs2)
     env.close()
     again.close()
+
+
+def test_a_dataset_share_keeps_every_group_drawn():
+    groups = torch.tensor([0, 0, 0, 1])  # clip 3 is a group of its own and never fails
+    sampler = FailureRateSampler(4, torch.Generator().manual_seed(0), floor=0.0, groups=groups, group_share=0.4)
+    sampler.failure_rate = torch.tensor([1.0, 1.0, 1.0, 0.0])
+    p = sampler.probabilities()
+    torch.testing.assert_close(p, torch.tensor([0.6 / 3 + 0.4 / 6] * 3 + [0.4 / 2]))
+    assert torch.isclose(p.sum(), torch.tensor(1.0))
+    plain = FailureRateSampler(4, torch.Generator().manual_seed(0), floor=0.0)
+    plain.failure_rate = sampler.failure_rate.clone()
+    assert plain.probabilities()[3] == 0.0
+    with pytest.raises(ValueError, match="group_share"):
+        FailureRateSampler(4, torch.Generator(), groups=groups, group_share=1.5)

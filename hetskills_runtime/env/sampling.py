@@ -12,17 +12,34 @@ class FailureRateSampler:
     The failure rate of a clip is an exponential moving average over its finished episodes
     (1 = the episode ended by early termination, 0 = it ran to the end), starting at
     ``initial`` so unseen clips are drawn often early on.
+
+    With ``groups`` (a group index per clip, e.g. its dataset) and ``group_share`` > 0, that share
+    of the draws is spread evenly over the groups (uniformly within each), so a group the others
+    out-fail keeps being practised: ``p = (1 - share) p_failure + share p_groups``.
     """
 
-    def __init__(self, num_clips: int, generator: torch.Generator, decay: float = 0.9, floor: float = 0.05, initial: float = 1.0):
+    def __init__(self, num_clips: int, generator: torch.Generator, decay: float = 0.9, floor: float = 0.05, initial: float = 1.0,
+                 groups: Tensor | None = None, group_share: float = 0.0):
+        if not 0.0 <= group_share <= 1.0:
+            raise ValueError(f"group_share must be in [0, 1], got {group_share}")
         self.failure_rate = torch.full((num_clips,), float(initial))
         self.generator = generator
         self.decay = decay
         self.floor = floor
+        self.group_share = group_share if groups is not None else 0.0
+        self.even = None
+        if groups is not None:
+            groups = torch.as_tensor(groups, dtype=torch.long)
+            sizes = torch.bincount(groups).float()
+            used = int((sizes > 0).sum())
+            self.even = 1.0 / (used * sizes[groups])  # each group 1/used, uniform inside it
 
     def probabilities(self) -> Tensor:
         w = self.failure_rate + self.floor
-        return w / w.sum()
+        p = w / w.sum()
+        if self.group_share > 0:
+            p = (1.0 - self.group_share) * p + self.group_share * self.even
+        return p
 
     def sample(self, count: int) -> Tensor:
         return torch.multinomial(self.probabilities(), count, replacement=True, generator=self.generator)

@@ -41,6 +41,9 @@ class TrackingTaskConfig:
     init_height_offset: float = 0.01  # m, lifts the reference start a little off the floor
     # Also put the root offset and root-relative error in the step's info (evaluation; training does not read them).
     error_parts: bool = False
+    # This share of the draws spread evenly over the library's datasets (uniformly within each), the rest by
+    # failure rate: keeps the clips it already tracks practised while the failing ones dominate (0: off).
+    dataset_share: float = 0.0
     end_at_clip_end: bool = True  # truncate at the clip's last frame (False: keep stepping, e.g. to record one clip)
     reward: TrackingRewardConfig = field(default_factory=TrackingRewardConfig)
 
@@ -98,7 +101,9 @@ class TrackingTask:
 
     def bind(self, env: BatchedEnv) -> None:
         self.env = env
-        self.sampler = FailureRateSampler(len(self.library), env.generator)
+        datasets = sorted({e.dataset for e in self.library.entries})
+        groups = torch.tensor([datasets.index(e.dataset) for e in self.library.entries])
+        self.sampler = FailureRateSampler(len(self.library), env.generator, groups=groups, group_share=self.cfg.dataset_share)
 
     @property
     def clip(self) -> Tensor:

@@ -5,6 +5,9 @@
 # Every train clip, lying down included (on the couch fitted to it; until iteration 25228 they were left
 # out: exclude_content: [lie_down], before the couch fit existed).
 data: {exclude_content: []}
+# From iteration 26273: 30% of the draws spread evenly over the six datasets (the rest by failure rate). Before it
+# LAFAN1 took ~56% of the draws and the starter clips ~14%, and the starter test MPJPE rose 40.7 -> 47.8 mm.
+task: {dataset_share: 0.3}
 env: {num_envs: 256}
 model:
   decoder: {num_parts: 2, latent_dim: 64, state_feature_dim: 512, state_hidden: [512], controller_hidden: [512, 256]}
