@@ -11,6 +11,7 @@ SHIPPED_CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
 
 def register_skills(register, add_shipped_dir) -> None:
     from .inbetweening.skill import InbetweeningSkill
+    from .scene_interaction.skill import SceneInteractionSkill
     from .text_to_motion.skill import TextToMotionSkill
     from .tracking import TrackingSkill
     from .vr_tracking.skill import VRTrackingSkill
@@ -19,4 +20,5 @@ def register_skills(register, add_shipped_dir) -> None:
     register(TextToMotionSkill())
     register(VRTrackingSkill())
     register(InbetweeningSkill())
+    register(SceneInteractionSkill())
     add_shipped_dir(SHIPPED_CHECKPOINTS)

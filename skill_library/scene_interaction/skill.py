@@ -1,0 +1,193 @@
+"""The human-scene interaction skill as the runtime sees it: a schedule of poses relative to a chair or platform.
+
+``begin`` turns the unit's schedule into target keyframes (the in-betweening skill's
+:class:`~skill_library.inbetweening.skill.KeyframeSchedule`, whose ``goal`` and ``status`` run
+unchanged): target i is due ``duration_1 + .. + duration_i`` seconds after the unit starts, and is
+
+* a named pose (``turn``, ``sit``, ``stand``: of the first library clip with a chair; ``lie``: of
+  the first with a couch) -- a frame of that SAMP clip's reference (``sit``: the middle of its first
+  seated run; ``turn``: 0.5 s before it, stood in front of the chair; ``stand``: 0.5 s after it;
+  ``lie``: the middle of the first lying run), moved with the clip's furniture onto the program's
+  object: turned by the yaw difference, the clip's chair (couch) put on the object, raised by the
+  difference of the seat (top) heights;
+* a clip frame (``{clip, time}``), placed by ``offset``/``heading``.
+
+``offset`` (root position in the object's frame) and ``heading`` (root heading relative to the
+object's forward direction) move a named pose too. The clips come from the program's library, else
+from the library folder (the program's, else the default one).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from hetskills_runtime.character import rotations as R
+from hetskills_runtime.motion.library import Manifest, MotionLibrary, MotionState
+from hetskills_runtime.program.models import SceneInteractionUnit
+from hetskills_runtime.sim.clip_scene import KINDS
+from hetskills_runtime.sim.observations import PROPRIO_DIM, proprioception
+from skill_library.inbetweening.skill import InbetweeningSkill, KeyframeSchedule
+from skill_library.text_to_motion.history import StateHistory
+from skill_library.text_to_motion.task import alignment
+from skill_library.tracking.goal import align_reference, yaw_quat
+
+from .encoder import SceneInteractionEncoder, SceneInteractionEncoderConfig
+
+POSE_KIND = {"turn": "chair", "sit": "chair", "stand": "chair", "lie": "platform"}
+STEP_AWAY_SECONDS = 0.5  # turn / stand: this long before / after the seated run
+
+
+def surface(obj) -> tuple[float, float, float, float]:
+    """(x, y, surface height, yaw) of a chair (its seat) or a platform (its top), a scene object or a dict."""
+    kind = obj.get("kind") if isinstance(obj, dict) else obj.kind
+    if isinstance(obj, dict):
+        obj = next(k for k in KINDS if k.kind == kind).parse(obj)
+    x, y, z = obj.position
+    return float(x), float(y), float(z + (obj.seat_height if kind == "chair" else obj.size[2])), float(obj.yaw)
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) of each run of True."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
+
+
+def pose_frame(library: MotionLibrary, index: int, pose: str) -> int:
+    """The frame of clip ``index`` that stands for the named ``pose`` (see the module doc)."""
+    from hetskills_runtime.motion.scene_fit import lying_frames
+    from skill_library.tracking.eval import _seated_frames
+
+    clip = library.clips[index]
+    mask = lying_frames(clip) if pose == "lie" else _seated_frames(library, index)
+    runs = _runs(np.asarray(mask, dtype=bool)) if mask is not None else []
+    if not runs:
+        raise ValueError(f"clip {library.ids[index]!r} has no {'lying' if pose == 'lie' else 'seated'} frames for the pose {pose!r}")
+    (a, b), away, last = runs[0], round(STEP_AWAY_SECONDS * clip.fps), clip.num_frames - 1
+    if pose in ("sit", "lie"):
+        return (a + b - 1) // 2
+    before = max(a - away, 0)
+    if pose == "stand" and b + away <= last:
+        return b + away
+    return before
+
+
+class SceneInteractionSkill(InbetweeningSkill):
+    name = "scene_interaction"
+    unit_model = SceneInteractionUnit
+    encoder_config = SceneInteractionEncoderConfig
+    condition = SceneInteractionEncoder.condition
+
+    def __init__(self):
+        self._clips: dict[tuple, tuple[MotionLibrary, int]] = {}  # (folder, clip or kind) -> (library, index)
+
+    def encoder_class(self):
+        return SceneInteractionEncoder
+
+    # -- clips ---------------------------------------------------------------------------------
+    @staticmethod
+    def _folder(context):
+        from hetskills_runtime.motion.build import default_library_dir
+
+        folder = getattr(context.library, "folder", None)
+        return folder if folder is not None else default_library_dir()
+
+    def _clip(self, context, clip_id: str) -> tuple[MotionLibrary, int]:
+        lib = context.library
+        if lib is not None and clip_id in lib.ids:
+            return lib, lib.ids.index(clip_id)
+        key = (str(self._folder(context)), clip_id)
+        if key not in self._clips:
+            self._clips[key] = (MotionLibrary(self._folder(context), clip_ids=[clip_id]), 0)
+        return self._clips[key]
+
+    def _furniture_clip(self, context, kind: str) -> tuple[MotionLibrary, int]:
+        """The first clip with furniture of ``kind`` (chair / platform): the program's library's, else the folder's."""
+        lib = context.library
+        if lib is not None:
+            for i, e in enumerate(lib.entries):
+                if any(o.get("kind") == kind for o in e.scene):
+                    return lib, i
+        folder = self._folder(context)
+        key = (str(folder), f"<{kind}>")
+        if key not in self._clips:
+            entry = next((e for e in Manifest.read(folder).clips if any(o.get("kind") == kind for o in e.scene)), None)
+            if entry is None:
+                raise ValueError(f"{folder}: no clip carries a {kind} (ClipEntry.scene); the named poses need SAMP sit / lie-down clips")
+            self._clips[key] = (MotionLibrary(folder, clip_ids=[entry.id]), 0)
+        return self._clips[key]
+
+    # -- targets -------------------------------------------------------------------------------
+    def _target(self, target, context, obj, n: int) -> MotionState:
+        ox, oy, oh, oyaw = surface(obj)
+        if isinstance(target.pose, str):
+            kind = POSE_KIND[target.pose]
+            lib, index = self._furniture_clip(context, kind)
+            t = pose_frame(lib, index, target.pose) / float(lib.fps[index])
+            pose = lib.state([index] * n, [t] * n)
+            cx, cy, ch, cyaw = surface(next(o for o in lib.entries[index].scene if o.get("kind") == kind))
+            yaw = torch.full((n,), oyaw - cyaw)
+            turned = R.quat_rotate(yaw_quat(yaw), torch.tensor([[cx, cy, 0.0]]).expand(n, 3))
+            placed = align_reference(pose, yaw, torch.tensor([ox, oy]) - turned[:, :2])
+            placed = _raised(placed, oh - ch)
+        else:
+            if target.pose.clip is None:
+                raise ValueError("scene_interaction clip-frame poses must name library clips; clip files are not supported by the executor")
+            lib, index = self._clip(context, target.pose.clip)
+            placed = lib.state([index] * n, [target.pose.time] * n)
+            if target.heading is None:  # a clip frame faces the object's forward direction unless told
+                placed = align_reference(placed, torch.full((n,), oyaw) - R.heading_angle(placed.root_rot), torch.zeros(n, 2))
+        if target.offset is None and target.heading is None:
+            return placed
+        root = placed.root_pos.clone()
+        if target.offset is not None:
+            c, s = math.cos(oyaw), math.sin(oyaw)
+            dx, dy, dz = target.offset
+            root[:] = torch.tensor([ox + c * dx - s * dy, oy + s * dx + c * dy, obj.position[2] + dz])
+        heading = R.heading_angle(placed.root_rot) if target.heading is None else torch.full((n,), oyaw + float(target.heading))
+        own_yaw, own_shift = alignment(root, yaw_quat(heading), placed)
+        moved = align_reference(placed, own_yaw, own_shift)
+        return _raised(moved, float(root[0, 2] - moved.root_pos[0, 2]))
+
+    def begin(self, unit: SceneInteractionUnit, context) -> KeyframeSchedule:
+        state = context.state
+        n = state.body_pos.shape[0]
+        if context.scene is None:
+            raise ValueError(f"scene_interaction needs the program scene's object {unit.condition.object!r}")
+        obj = context.scene.object(unit.condition.object)
+        keys = [self._target(target, context, obj, n) for target in unit.condition.schedule]
+        times = torch.cumsum(torch.tensor([t.duration for t in unit.condition.schedule], dtype=torch.float64), 0).tolist()
+        cfg = context.encoder.config if context.encoder is not None else SceneInteractionEncoderConfig()
+        now = proprioception(state.body_pos, state.body_rot, state.body_vel, state.body_angvel)
+        history = StateHistory(n, PROPRIO_DIM, cfg.history_window, cfg.history_frames)
+        history.fill_constant(torch.arange(n), now)
+        return KeyframeSchedule(keys, times, history, now, context.dt)
+
+    # -- training and evaluation ---------------------------------------------------------------
+    def evaluation(self):
+        """The evaluation module: ``evaluate_scene_interaction``, ``policy_from_skills``."""
+        from . import eval as evaluation
+
+        return evaluation
+
+    def policy_from_skills(self, root=None):
+        from .eval import policy_from_skills
+
+        return policy_from_skills(root)
+
+    def training_task(self, library, config=None):
+        from .task import SceneInteractionTask
+
+        return SceneInteractionTask(library, config)
+
+
+def _raised(pose: MotionState, dz: float) -> MotionState:
+    """``pose`` moved up by ``dz`` (m)."""
+    if dz == 0:
+        return pose
+    body = pose.body_pos.clone()
+    body[..., 2] += dz
+    return MotionState(body[:, 0], pose.root_rot, body, pose.body_rot, pose.body_vel, pose.body_angvel, pose.local_rot, pose.hinge_pos,
+                       pose.hinge_vel, pose.contacts, pose.contacts_smooth)

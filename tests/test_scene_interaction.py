@@ -1,0 +1,240 @@
+"""Stage 3's human-scene interaction skill: the task (keyframes on furniture clips, the tracking reward without
+rh / contact), the PPO stage on tiny networks over the frozen decoder, a ``scene_interaction`` unit in the executor,
+the evaluation and the command line."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+from program_fixtures import export_untrained_tracking
+
+from hetskills_runtime.env.batched import EnvConfig
+from hetskills_runtime.motion.clip import MotionClip
+from hetskills_runtime.motion.library import ClipEntry, Manifest, MotionLibrary
+from hetskills_runtime.sim.observations import GOAL_FRAME_DIM, PROPRIO_DIM
+from skill_library.inbetweening.encoder import InbetweeningEncoder
+from skill_library.inbetweening.goal import keyframe_goal
+from skill_library.scene_interaction.encoder import SceneInteractionEncoder, SceneInteractionEncoderConfig
+from skill_library.scene_interaction.task import (
+    HSI_SCALES, SceneInteractionTask, SceneInteractionTaskConfig, interaction_library, make_scene_interaction_env,
+)
+from skill_library.tracking.rewards import DEFAULT_SCALES, TERM_NAMES
+
+TINY_ENCODER = {"token_dim": 16, "heads": 2, "feedforward": 16, "layers": 1}
+CLIP_CHAIR = {"kind": "chair", "name": "chair", "position": [0.3, 0.0, 0.0], "yaw": 0.0, "seat_height": 0.4}
+
+
+def sitting_clip(name: str = "sit", frames: int = 31) -> MotionClip:
+    """Stands for 10 frames at 0.95 m, then sits (pelvis 0.56 m: 0.16 m above a 0.4 m seat), identity pose."""
+    rot = np.zeros((frames, 24, 4), np.float32)
+    rot[..., 0] = 1
+    pos = np.zeros((frames, 3), np.float32)
+    pos[:, 2] = [0.95] * 10 + [0.56] * (frames - 10)
+    return MotionClip(30.0, pos, rot, name)
+
+
+def write_sitting_library(folder, frames: int = 31):
+    (folder / "clips").mkdir(parents=True)
+    sitting_clip("sitter", frames).save(folder / "clips" / "sitter.npz")
+    standing = sitting_clip("stander", frames)
+    standing.root_pos[:, 2] = 0.95
+    standing.save(folder / "clips" / "stander.npz")
+    entries = [ClipEntry(id="sitter", file="clips/sitter.npz", source="t", dataset="samp", duration=(frames - 1) / 30.0,
+                         num_frames=frames, fps=30.0, scene=[CLIP_CHAIR]),
+               ClipEntry(id="stander", file="clips/stander.npz", source="t", dataset="t", duration=(frames - 1) / 30.0,
+                         num_frames=frames, fps=30.0)]
+    Manifest(clips=entries).write(folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def library():
+    lib = MotionLibrary.from_clips([sitting_clip("a"), sitting_clip("b")])
+    lib.entries[0].scene = [CLIP_CHAIR]
+    lib.entries[1].scene = [{**CLIP_CHAIR, "position": [1.0, 2.0, 0.0], "yaw": 0.5}]
+    return lib
+
+
+# -- the task ----------------------------------------------------------------------------------
+def test_the_task_keeps_the_tracking_terms_but_rh_and_contact_and_places_the_clip_furniture(library):
+    assert HSI_SCALES == {**DEFAULT_SCALES, "rh": 0.0, "contact": 0.0}
+    cfg = SceneInteractionTaskConfig()
+    assert cfg.reward.scales == HSI_SCALES and (cfg.min_offset, cfg.max_offset, cfg.termination_distance) == (5, 30, 0.5)
+    env = make_scene_interaction_env(library, EnvConfig(num_envs=2))
+    obs = env.reset(None, {"clip": torch.tensor([0, 1]), "time": torch.tensor([0.0, 0.2])})
+    assert obs.sizes() == {"proprioception": PROPRIO_DIM, "goal": 433, "memory": 3 * PROPRIO_DIM, "privileged": 2 * GOAL_FRAME_DIM,
+                           "history": 69}
+    task = env.task
+    torch.testing.assert_close(obs["goal"], keyframe_goal(env.readout, task.keys[0], task.offset()))
+    assert task.furniture.names == ["clip_chair0"]
+    k = env.model.mocap_index("clip_chair0")
+    m = env.model.mj
+    _, _, _, _, info = env.step(env.readout.hinge_pos.clone())
+    mocap = env.sim.controls[:, -1, m.nu + 3 * k: m.nu + 3 * k + 3]
+    np.testing.assert_allclose(mocap[0], [0.3, 0.0, 0.4 - 0.45], atol=1e-6)
+    np.testing.assert_allclose(mocap[1], [1.0, 2.0, 0.4 - 0.45], atol=1e-6)
+    step = task.evaluate(env.readout, env.readout.hinge_pos, env.readout.hinge_pos)
+    assert set(step.terms) == set(TERM_NAMES)
+    assert (step.terms["rh"] == 0).all() and (step.terms["contact"] == 0).all() and (step.terms["gp"] > 0).all()
+    torch.testing.assert_close(step.reward, sum(step.terms.values()))
+    # Termination as in tracking: any body 0.5 m off its reference.
+    assert torch.equal(step.terminated, (env.readout.body_pos - task.refs[0].body_pos).norm(dim=-1).max(-1).values > 0.5)
+    assert "keyframe_reached" in info
+    env.close()
+    bare = MotionLibrary.from_clips([sitting_clip("c")])
+    with pytest.raises(ValueError, match="furniture"):
+        SceneInteractionTask(bare)
+
+
+def test_the_library_holds_only_the_clips_with_furniture(tmp_path):
+    lib = interaction_library(write_sitting_library(tmp_path / "lib"))
+    assert lib.ids == ["sitter"]
+    with pytest.raises(ValueError, match="furniture"):
+        interaction_library(tmp_path / "lib", split="test")
+
+
+# -- the stage ---------------------------------------------------------------------------------
+TINY = {"env.num_envs": 2, "algorithm.steps_per_env": 4, "algorithm.minibatches": 2, "model.critic_hidden": [16],
+        **{f"model.encoder.{k}": v for k, v in TINY_ENCODER.items()}}
+
+
+def test_the_ppo_stage_trains_only_the_encoder_over_the_frozen_decoder_and_exports(library, tmp_path):
+    from training.stages.scene_interaction import SceneInteractionStage, load_hsi_config
+
+    skills = export_untrained_tracking(tmp_path / "skills")
+    tiny = {**TINY, "skills": str(skills), "runner.out": str(tmp_path / "run")}
+    cfg = load_hsi_config("training/configs/hsi_cpu.yaml", tiny)
+    a = cfg.algorithm
+    assert (a.epochs, a.policy_lr, a.critic_lr) == (6, 2e-5, 1e-4)
+    assert cfg.task.reward.scales["rh"] == 0 and cfg.task.reward.scales["contact"] == 0
+    stage = SceneInteractionStage(cfg, library)
+    [group] = stage.ppo.policy_opt.param_groups
+    assert {id(p) for p in group["params"]} == {id(p) for p in stage.policy.encoder.parameters()}
+    assert not any(p.requires_grad for p in stage.policy.decoder.parameters())
+    decoder_before = {k: v.clone() for k, v in stage.policy.decoder.state_dict().items()}
+    encoder_before = [p.clone() for p in stage.policy.encoder.encoders.parameters()]
+    stats = stage.train(2)
+    assert stats["iteration"] == 2 and math.isfinite(stats["mean_reward"])
+    assert all(torch.equal(v, decoder_before[k]) for k, v in stage.policy.decoder.state_dict().items())  # frozen
+    assert not all(torch.equal(a, b) for a, b in zip(stage.policy.encoder.encoders.parameters(), encoder_before))  # learned
+    assert float(stage.policy.encoder.goal_norm.count) == 2 * 4 * 2
+    again = SceneInteractionStage(load_hsi_config("training/configs/hsi_cpu.yaml", tiny), library)
+    assert again.runner.resume() and again.runner.iteration == 2
+    stage.export(tmp_path / "skills")
+    manifest = json.loads((tmp_path / "skills" / "scene_interaction.json").read_text())
+    assert manifest["condition"] == "scene_interaction" and manifest["config"]["token_dim"] == 16
+
+
+# -- the executor, the evaluation, the command line ----------------------------------------------
+PROGRAM = """\
+name: sit
+scene:
+  objects:
+    - {kind: chair, name: seat, position: [1.0, 2.0, 0.0], yaw: 0.5, seat_height: 0.45}
+units:
+  - name: sit_down
+    skill: scene_interaction
+    initialization: {spawn: {pose: {clip: sitter, time: 0.0}}}
+    condition:
+      object: seat
+      schedule:
+        - {pose: turn, duration: 0.2}
+        - {pose: sit, duration: 0.3}
+        - {pose: {clip: sitter, time: 0.5}, duration: 0.2, offset: [0.1, 0.0, 0.6], heading: 3.14159}
+"""
+
+
+@pytest.fixture
+def hsi_registered(tmp_path):
+    from hetskills_runtime.skills import load_decoder, register, save_module, skills
+    from hetskills_runtime.skills.registry import unregister
+    from skill_library.scene_interaction.skill import SceneInteractionSkill
+
+    was = "scene_interaction" in skills()
+    register(SceneInteractionSkill())
+    root = export_untrained_tracking(tmp_path / "skills")
+    _, decoder_manifest = load_decoder(root)
+    config = SceneInteractionEncoderConfig(**TINY_ENCODER)
+    save_module(root / "scene_interaction", SceneInteractionEncoder(config),
+                {"name": "scene_interaction", "kind": "skill", "condition": "scene_interaction", "config": config.to_dict(),
+                 "decoder_fingerprint": decoder_manifest["fingerprint"]})
+    write_sitting_library(tmp_path / "lib")
+    yield root
+    if not was:
+        unregister("scene_interaction")
+
+
+def test_a_scene_interaction_unit_sits_on_the_programs_chair_in_the_executor(hsi_registered, tmp_path):
+    from hetskills_runtime.character import rotations as R
+    from hetskills_runtime.program.compile import compile_program
+    from hetskills_runtime.program.executor import ProgramExecutor
+    from hetskills_runtime.program.loader import load_program
+    from hetskills_runtime.skills import UnitContext, get
+
+    (tmp_path / "p.yaml").write_text(PROGRAM)
+    plan = compile_program(load_program(tmp_path / "p.yaml"), skills_root=hsi_registered, library_dir=tmp_path / "lib")
+    encoder = plan.encoders["scene_interaction"]
+    assert isinstance(encoder, SceneInteractionEncoder) and isinstance(encoder, InbetweeningEncoder)
+    executor = ProgramExecutor(plan, episodes=2, end_on_fall=False, max_unit_seconds=2.0)
+    outcomes = executor.run()
+    assert [o.ended_by for o in outcomes] == ["schedule_complete"] * 2
+    assert outcomes[0].seconds == pytest.approx(0.7, abs=0.04)
+    skill, unit = get("scene_interaction"), plan.program.units[0]
+    state = executor.sim.readout()
+    context = UnitContext(state, executor.library, plan.program.scene, False, 0.0, executor.dt, encoder)
+    schedule = skill.begin(unit, context)
+    assert schedule.times == pytest.approx([0.2, 0.5, 0.7])
+    turn, sit, frame = schedule.keys
+    # sit: the clip's seated frame (the middle of frames 10..30), its chair (0.3, 0) put on the program's (1, 2), turned 0.5 rad,
+    # raised by the seat heights' difference (0.45 - 0.4).
+    c, s = math.cos(0.5), math.sin(0.5)
+    local = torch.tensor([0.0 - 0.3, 0.0])  # the clip's root relative to its chair
+    expect = torch.tensor([1.0 + c * local[0] - s * local[1], 2.0 + s * local[0] + c * local[1], 0.56 + 0.05])
+    torch.testing.assert_close(sit.root_pos, expect.expand(2, 3), atol=1e-5, rtol=0)
+    torch.testing.assert_close(R.heading_angle(sit.root_rot), torch.full((2,), 0.5), atol=1e-5, rtol=0)
+    assert float(turn.root_pos[0, 2]) == pytest.approx(0.95 + 0.05, abs=1e-5)  # stood in front: frame 0 (0.5 s before frame 10)
+    # A clip frame placed by offset (object frame) and heading (relative to the object's forward).
+    torch.testing.assert_close(frame.root_pos, torch.tensor([1.0 + 0.1 * c, 2.0 + 0.1 * s, 0.6]).expand(2, 3), atol=1e-5, rtol=0)
+    torch.testing.assert_close(torch.cos(R.heading_angle(frame.root_rot) - (0.5 + 3.14159)), torch.ones(2), atol=1e-5, rtol=0)
+    inputs = skill.goal(state, schedule, 0.0)
+    torch.testing.assert_close(inputs["goal"], keyframe_goal(state, turn, torch.full((2,), 0.2)))
+    assert inputs["memory"].shape == (2, 3 * PROPRIO_DIM)
+
+
+def test_the_evaluation_scores_sitting_and_the_command_line_exports(hsi_registered, tmp_path, capsys):
+    from hetskills_runtime.skills import load_skill
+    from skill_library.scene_interaction.eval import evaluate_scene_interaction, policy_from_skills
+    from training.train_hsi import main
+
+    policy = policy_from_skills(hsi_registered)
+    result = evaluate_scene_interaction(policy, MotionLibrary(tmp_path / "lib"), num_envs=2, interval=6)
+    [clip] = result.clips  # the standing clip carries no furniture
+    assert clip.clip_id == "sitter" and clip.kind == "sit" and clip.interaction_frames == 21 and clip.keyframes >= 4
+    assert not clip.success or (not clip.faulted and clip.pelvis_ok >= 0.9)
+    assert 0.0 <= clip.pelvis_ok <= 1.0 and clip.keyframe_mm > 0
+    assert set(result.to_dict()) >= {"success_rate", "interaction_share", "keyframe_mm", "clips"}
+    assert "scene interaction: success" in result.summary()
+    sets = [f"{k}={v}" for k, v in {**TINY, "algorithm.epochs": 1, "skills": hsi_registered, "data.library": tmp_path / "lib",
+                                    "runner.out": tmp_path / "run"}.items()]
+    code = main(["--config", "training/configs/hsi_cpu.yaml", *(a for s in sets for a in ("--set", s)), "--iterations", "1",
+                 "--export", str(tmp_path / "out")])
+    assert code == 0 and "exported scene_interaction" in capsys.readouterr().out
+    encoder, manifest = load_skill("scene_interaction", tmp_path / "out")
+    assert isinstance(encoder, SceneInteractionEncoder) and manifest["training"]["iterations"] == 1
+
+
+def test_named_poses_are_frames_around_the_seated_run_and_surfaces_are_seat_or_top_heights():
+    from skill_library.scene_interaction.skill import pose_frame, surface
+
+    clip = sitting_clip("up", frames=60)
+    clip.root_pos[40:, 2] = 0.95  # stands up again at frame 40
+    lib = MotionLibrary.from_clips([clip])
+    lib.entries[0].scene = [CLIP_CHAIR]
+    assert [pose_frame(lib, 0, p) for p in ("turn", "sit", "stand")] == [0, 24, 55]  # 0.5 s = 15 frames around frames 10..39
+    with pytest.raises(ValueError, match="lying"):
+        pose_frame(lib, 0, "lie")
+    assert surface(CLIP_CHAIR) == (0.3, 0.0, 0.4, 0.0)
+    couch = {"kind": "platform", "name": "couch", "position": [1.0, 0.5, 0.0], "size": [2.0, 0.9, 0.4], "yaw": 1.0}
+    assert surface(couch) == pytest.approx((1.0, 0.5, 0.4, 1.0))

@@ -1,0 +1,21 @@
+# Stage 3 on a 2-core CPU: the human-scene interaction skill (the next keyframe of a SAMP sit / lie-down
+# clip, 5-30 frames ahead, and its time offset -> z_a, z_b) trained with PPO over the frozen shared
+# decoder, on the train split's clips with furniture (their chairs and couches placed per episode).
+# The paper's prior: two part-wise Transformers (256-d tokens: the state, the keyframe, 3 history frames
+# from a 30-step window); 6 PPO mini-epochs; reward gp, gr, jv, jav, smooth, energy (rh and contact 0);
+# Adam 2e-5 (encoder only) / 1e-4 (critic).
+env: {num_envs: 128}
+task:
+  rsi_probability: 0.8
+  future_frames: 2
+  min_offset: 5
+  max_offset: 30
+  history_window: 30
+  history_frames: 3
+  termination_distance: 0.5
+  reward: {scales: {gp: 0.5, gr: 0.3, jv: 0.1, jav: 0.1, rh: 0.0, contact: 0.0, smooth: -0.02, energy: -1.0e-5}}
+model:
+  encoder: {num_parts: 2, latent_dim: 64, token_dim: 256, layers: 2, heads: 4, feedforward: 512, history_frames: 3, history_window: 30}
+  critic_hidden: [512, 256]
+algorithm: {steps_per_env: 32, epochs: 6, minibatches: 4, policy_lr: 2.0e-5, critic_lr: 1.0e-4, action_log_std: -2.9}
+runner: {iterations: 100000, checkpoint_minutes: 5, update_threads: 2, out: runs/scene_interaction}
