@@ -162,7 +162,7 @@ class ProgramExecutor:
         n = len(env_ids)
         readout = self.sim.readout()
         context = UnitContext(_Rows(readout, env_ids), self.library, self.program.scene,
-                              unit.initialization.starts_from_previous, program_time, self.dt, encoder)
+                              unit.initialization.starts_from_previous, program_time, self.dt, encoder, self.plan.library_dir)
         condition = skill.begin(unit, context)
         evaluator = TerminateEvaluator(unit.terminate, self.program.scene, n)
         start_objects = {k: readout.object_pos[env_ids, j].clone() for j, k in enumerate(self.object_names)}

@@ -38,6 +38,7 @@ class UnitContext:
     program_time: float  # seconds since the program started
     dt: float  # control step, s
     encoder: Any = None  # the unit's encoder (its config may say how much of the condition it reads)
+    library_dir: Any = None  # the motion library folder the program was compiled against (for clips it does not name)
 
 
 @dataclass

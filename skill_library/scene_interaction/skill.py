@@ -91,7 +91,7 @@ class SceneInteractionSkill(InbetweeningSkill):
     def _folder(context):
         from hetskills_runtime.motion.build import default_library_dir
 
-        folder = getattr(context.library, "folder", None)
+        folder = getattr(context.library, "folder", None) or getattr(context, "library_dir", None)
         return folder if folder is not None else default_library_dir()
 
     def _clip(self, context, clip_id: str) -> tuple[MotionLibrary, int]:
