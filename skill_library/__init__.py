@@ -11,6 +11,7 @@ SHIPPED_CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
 
 def register_skills(register, add_shipped_dir) -> None:
     from .inbetweening.skill import InbetweeningSkill
+    from .path_follow.skill import PathFollowSkill
     from .scene_interaction.skill import SceneInteractionSkill
     from .text_to_motion.skill import TextToMotionSkill
     from .tracking import TrackingSkill
@@ -19,6 +20,7 @@ def register_skills(register, add_shipped_dir) -> None:
     register(TrackingSkill())
     register(TextToMotionSkill())
     register(VRTrackingSkill())
+    register(PathFollowSkill())
     register(InbetweeningSkill())
     register(SceneInteractionSkill())
     add_shipped_dir(SHIPPED_CHECKPOINTS)

@@ -27,7 +27,8 @@ def distill_stage_main(argv: list[str] | None, doc: str, build, title: str, skil
         return 2
     runner, cfg = stage.runner, stage.cfg
     state = f"resuming at iteration {runner.iteration}" if resumed else "starting"
-    print(f"{state}: {len(stage.library)} {what}, {cfg.env.num_envs} envs, out {cfg.runner.out}", flush=True)
+    data = f"{len(stage.library)} {what}, " if getattr(stage, "library", None) is not None else ""
+    print(f"{state}: {data}{cfg.env.num_envs} envs, out {cfg.runner.out}", flush=True)
     with TrainingDisplay(cfg.runner.iterations if args.iterations is None else args.iterations, start=runner.iteration, title=title) as display:
         stopped = stage.train(args.iterations, log=display.update).get("stopped")
     if stopped:

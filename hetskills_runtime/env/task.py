@@ -60,3 +60,16 @@ class Task(Protocol):
         """What a resumed run must restore (e.g. the sampler's failure rates)."""
 
     def load_state_dict(self, state: dict) -> None: ...
+
+
+class NoEpisodeMemory:
+    """For a task that keeps nothing across episodes: ``end`` does nothing and there is no state to resume."""
+
+    def end(self, episode: dict[str, Tensor], terminated: Tensor) -> None:
+        pass
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass

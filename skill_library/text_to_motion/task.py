@@ -28,7 +28,7 @@ from torch import Tensor
 from hetskills_runtime.character import rotations as R
 from hetskills_runtime.character.skeleton import NUM_DOFS
 from hetskills_runtime.constants import FUTURE_FRAMES, TERMINATION_DISTANCE
-from hetskills_runtime.env.task import EpisodeStart, TaskStep
+from hetskills_runtime.env.task import EpisodeStart, NoEpisodeMemory, TaskStep
 from hetskills_runtime.motion.library import MotionLibrary, MotionState
 from hetskills_runtime.sim.backend import HumanoidState, SimReadout, reference_to_sim_state
 from hetskills_runtime.sim.clip_scene import ClipFurniture
@@ -95,7 +95,7 @@ def alignment(start_root_pos: Tensor, start_root_rot: Tensor, ref: MotionState) 
     return yaw, start_root_pos[:, :2] - turned[:, :2]
 
 
-class TextToMotionTask:
+class TextToMotionTask(NoEpisodeMemory):
     def __init__(self, library: MotionLibrary, captions: CaptionEmbeddings, config: TextToMotionTaskConfig | None = None):
         self.cfg = config or TextToMotionTaskConfig()
         self.library = library
@@ -194,14 +194,6 @@ class TextToMotionTask:
         return {"proprioception": teacher["proprioception"], "goal": torch.cat([text, text], -1), "memory": memory,
                 "privileged": teacher["goal"]}
 
-    def end(self, episode: dict[str, Tensor], terminated: Tensor) -> None:
-        pass
-
-    def state_dict(self) -> dict:
-        return {}
-
-    def load_state_dict(self, state: dict) -> None:
-        pass
 
     # -- stepping ----------------------------------------------------------------------------
     def evaluate(self, r: SimReadout, actions: Tensor, prev_action: Tensor) -> TaskStep:

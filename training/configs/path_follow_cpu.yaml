@@ -1,0 +1,36 @@
+# Stage 4, path follow (F^tsk*): the frozen text-to-motion priors under the paper's three path-follow
+# prompts (arm and body alike), a softmax gate and a 64-d residual per part over [s_t, a_{t-1}, o_task],
+# the frozen shared decoder. PPO in latent space: rollouts of 32, 4 mini-epochs, latent log std
+# -2.5 -> -3.0 between iterations 500 and 1000, L_lmp (bound 0.1, 10.0) and L_smooth (0.1).
+# Reward (the paper's): exp(-||p_target - p_root||^2) - clip(1e-5 * leg power, 0, 0.1); ends 1.5 m off the target.
+skills: ""
+env: {num_envs: 64, max_episode_seconds: 12.0}
+task:
+  num_waypoints: 5
+  min_length: 5.0
+  max_length: 10.0
+  min_speed: 0.8
+  max_speed: 1.6
+  acceleration: 2.0
+  future_points: 5
+  preview_seconds: 0.5
+  termination_distance: 1.5
+  fall_height: 0.3
+  energy_weight: 1.0e-5
+  energy_clip: 0.1
+  history_window: 60
+  history_frames: 6
+model:
+  prompts_arm:
+    - "a person walks to his right"
+    - "the person was walking forward then turn left"
+    - "a person runs to the right then runs to the left then back to the middle"
+  prompts_body:
+    - "a person walks to his right"
+    - "the person was walking forward then turn left"
+    - "a person runs to the right then runs to the left then back to the middle"
+  hidden: [256, 256]
+  critic_hidden: [512, 256]
+exploration: {log_std_start: -2.5, log_std_end: -3.0, anneal_start: 500, anneal_end: 1000, bound: 0.1, lambda_bound: 10.0, lambda_smooth: 0.1}
+algorithm: {steps_per_env: 32, epochs: 4, minibatches: 4, policy_lr: 1.0e-4, critic_lr: 1.0e-4, action_log_std: -2.5}
+runner: {iterations: 2000, checkpoint_minutes: 5, update_threads: 2, out: runs/path_follow}
