@@ -189,6 +189,8 @@ class TextToMotionTask(NoEpisodeMemory):
         state = readout if index is None else rows(readout, index)
         refs = self.refs[1:] if index is None else [rows(r, index) for r in self.refs[1:]]
         teacher = tracking_goal(state, refs)
+        if index is None:  # every env's current state: it joins the history at the next step
+            self.last_proprio = teacher["proprioception"]
         memory = self.history.sample() if index is None else self.history.sample()[index]
         text = self.text if index is None else self.text[index]
         return {"proprioception": teacher["proprioception"], "goal": torch.cat([text, text], -1), "memory": memory,
@@ -198,8 +200,7 @@ class TextToMotionTask(NoEpisodeMemory):
     # -- stepping ----------------------------------------------------------------------------
     def evaluate(self, r: SimReadout, actions: Tensor, prev_action: Tensor) -> TaskStep:
         env = self.env
-        self.history.push(self.last_proprio)
-        self.last_proprio = proprioception(r.body_pos, r.body_rot, r.body_vel, r.body_angvel)
+        self.history.push(self.last_proprio)  # the state the step started from (set by the last full observe)
         self.refs = self._references(env.episode["clip"], env.time, self.yaw, self.shift)
         reward, terms, worst, mean = tracking_reward_and_errors(self.cfg.reward, r, self.refs[0], actions, prev_action)
         terminated = worst > self.cfg.termination_distance
