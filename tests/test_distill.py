@@ -175,3 +175,17 @@ def test_observation_groups_are_stored_apart_and_the_teacher_reads_its_privilege
     assert torch.equal(algo.storage.teacher_actions[0, :, 0], future.sum(-1))  # labelled from the privileged input
     stats = algo.update()
     assert stats["action_loss"] > 0
+
+
+def test_update_fraction_trains_on_a_random_share_of_the_rollout():
+    algo, *_ = make(DistillConfig(steps_per_env=8, epochs=1, minibatches=2, update_fraction=0.25))
+    collect(algo)
+    batches = list(algo.storage.minibatches(2, torch.Generator().manual_seed(0), fraction=0.25))
+    assert [len(mb["teacher_actions"]) for mb in batches] == [3, 3]  # 8 steps x 3 envs x 0.25, in 2
+    rows = torch.cat([mb["obs"] for mb in batches])
+    assert len({tuple(r.tolist()) for r in rows}) == 6  # disjoint draws
+    stored = {tuple(r.tolist()) for r in algo.storage.obs.flatten(0, 1)}
+    assert {tuple(r.tolist()) for r in rows} <= stored
+    assert set(algo.update()) >= {"loss", "action_loss"}
+    with pytest.raises(ValueError, match="update_fraction"):
+        DistillConfig(update_fraction=0.0)

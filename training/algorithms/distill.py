@@ -40,6 +40,14 @@ class DistillConfig:
     lambda_mr: float = 1e-3
     lambda_ar: float = 5e-3  # 0 for VR tracking (the paper omits L_ar there)
     ar_phi: float = 0.99
+    # Share of the stored rollout each epoch trains on (a fresh random subset per epoch). DAgger's
+    # labels stay valid whichever states are drawn; below 1 the update costs proportionally less,
+    # which on a CPU is what bounds the throughput (the student's backward dominates).
+    update_fraction: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.update_fraction <= 1.0:
+            raise ValueError(f"update_fraction must be in (0, 1], got {self.update_fraction}")
 
 
 def action_loss(actions: Tensor, teacher_actions: Tensor) -> Tensor:
@@ -75,15 +83,16 @@ class DistillStorage:
         self.teacher_actions[t], self.prev_latents[t], self.has_prev[t] = teacher_actions, prev_latents, has_prev
         self.step += 1
 
-    def minibatches(self, count: int, generator: torch.Generator) -> Iterator[dict[str, Tensor]]:
+    def minibatches(self, count: int, generator: torch.Generator, fraction: float = 1.0) -> Iterator[dict[str, Tensor]]:
+        """``count`` disjoint random minibatches covering ``fraction`` of the stored samples."""
         total = self.step * self.num_envs
-        order = torch.randperm(total, generator=generator)
+        order = torch.randperm(total, generator=generator)[: max(count, round(total * fraction))]
         obs = self.observations.flattened(self.step)
         flat = {
             "teacher_actions": self.teacher_actions[: self.step].flatten(0, 1),
             "prev_latents": self.prev_latents[: self.step].flatten(0, 1), "has_prev": self.has_prev[: self.step].flatten(),
         }
-        size = total // count
+        size = len(order) // count
         for k in range(count):
             idx = order[k * size : (k + 1) * size]
             yield {"obs": select(obs, idx), **{name: value[idx] for name, value in flat.items()}}
@@ -172,13 +181,14 @@ class Distill:
         self.has_prev = (~dones.bool()).float()
 
     def update(self) -> dict[str, float]:
-        """``epochs`` passes of ``minibatches`` Adam steps over the stored rollout, which is then cleared."""
+        """``epochs`` passes of ``minibatches`` Adam steps over the stored rollout (``update_fraction``
+        of it per pass), which is then cleared."""
         if self.storage.step == 0:
             raise RuntimeError("update() with an empty rollout")
         sums: dict[str, float] = {}
         batches = 0
         for _ in range(self.cfg.epochs):
-            for mb in self.storage.minibatches(self.cfg.minibatches, self.generator):
+            for mb in self.storage.minibatches(self.cfg.minibatches, self.generator, self.cfg.update_fraction):
                 logged = self.loss(mb)
                 self.optimizer.zero_grad()
                 logged["loss"].backward()
