@@ -229,10 +229,14 @@ def _failure(faulted: bool, low: bool, lost_reason: str) -> str:
 
 
 class _Rows:
-    """Lazy row selection of a SimReadout."""
+    """Row selection of a SimReadout: the humanoid's bodies and, when the scene has free objects
+    (boxes, strike targets), their live poses, which the object skills read."""
 
     def __init__(self, readout, rows: Tensor):
         self.body_pos = readout.body_pos[rows]
         self.body_rot = readout.body_rot[rows]
         self.body_vel = readout.body_vel[rows]
         self.body_angvel = readout.body_angvel[rows]
+        for name in ("object_pos", "object_rot", "object_vel", "object_angvel"):
+            value = getattr(readout, name, None)
+            setattr(self, name, None if value is None else value[rows])
