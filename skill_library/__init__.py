@@ -12,7 +12,9 @@ SHIPPED_CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
 def register_skills(register, add_shipped_dir) -> None:
     from .inbetweening.skill import InbetweeningSkill
     from .path_follow.skill import PathFollowSkill
+    from .pick_place.skill import CarryToSkill, PickUpSkill, PutDownSkill
     from .scene_interaction.skill import SceneInteractionSkill
+    from .strike.skill import StrikeSkill
     from .text_to_motion.skill import TextToMotionSkill
     from .tracking import TrackingSkill
     from .vr_tracking.skill import VRTrackingSkill
@@ -23,4 +25,8 @@ def register_skills(register, add_shipped_dir) -> None:
     register(PathFollowSkill())
     register(InbetweeningSkill())
     register(SceneInteractionSkill())
+    register(StrikeSkill())
+    register(PickUpSkill())
+    register(CarryToSkill())
+    register(PutDownSkill())
     add_shipped_dir(SHIPPED_CHECKPOINTS)

@@ -121,7 +121,8 @@ def test_unknown_and_missing(tmp_path, monkeypatch):
         load_skill("tracking", tmp_path)
     with pytest.raises(MissingCheckpointError):
         load_decoder(tmp_path)
-    assert set(skills()) == {"tracking", "text_to_motion", "vr_tracking", "inbetweening", "scene_interaction", "path_follow"}  # found through the skill_library entry point
+    assert set(skills()) == {"tracking", "text_to_motion", "vr_tracking", "inbetweening", "scene_interaction", "path_follow",
+                             "strike", "pick_up", "carry_to", "put_down"}  # found through the skill_library entry point
     monkeypatch.setenv("HETSKILLS_SKILLS", str(tmp_path))
     assert checkpoint_root() == tmp_path
     monkeypatch.delenv("HETSKILLS_SKILLS")

@@ -6,6 +6,7 @@ import math
 
 import pytest
 import torch
+from downstream_fixtures import fake_encode, tiny_prior
 from program_fixtures import export_untrained_tracking
 
 from hetskills_runtime.character.skeleton import NUM_DOFS
@@ -15,25 +16,9 @@ from skill_library.language_prior import PATH_FOLLOW_PROMPTS, LanguagePrior, Pri
 from skill_library.path_follow.task import (
     LEG_DOFS, PathFollowTaskConfig, arc_length, make_path_follow_env, path_observation, point_on_path,
 )
-from skill_library.text_to_motion.encoder import TextToMotionEncoder, TextToMotionEncoderConfig
-
-TEXT_DIM = 8
-TINY_T2M = dict(token_dim=16, heads=2, feedforward=16, layers=1, text_dim=TEXT_DIM, history_frames=3, history_window=6)
 
 
-def tiny_prior() -> TextToMotionEncoder:
-    torch.manual_seed(0)
-    return TextToMotionEncoder(TextToMotionEncoderConfig(**TINY_T2M))
 
-
-def fake_encode(sentences):
-    """Deterministic unit vectors per sentence (stands for the frozen text encoder)."""
-    out = []
-    for s in sentences:
-        g = torch.Generator().manual_seed(sum(map(ord, s)))
-        v = torch.randn(TEXT_DIM, generator=g)
-        out.append(v / v.norm())
-    return torch.stack(out)
 
 
 def obs_batch(n: int, frames: int = 3, task_dim: int = 10) -> dict:

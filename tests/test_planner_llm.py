@@ -287,7 +287,7 @@ def test_require_runnable_sends_untrained_skills_back():
     assert result.rounds == 2 and result.warnings == []
     assert result.program.skills == ["tracking"]
     feedback = server.requests[1].body["messages"][-1]["content"]
-    assert "cannot run here: skill 'pick_up': no encoder is registered for this skill yet" in feedback
+    assert "cannot run here: skill 'pick_up': no checkpoint yet" in feedback
     assert "Use only [trained] skills." in server.requests[0].body["messages"][0]["content"]
 
 

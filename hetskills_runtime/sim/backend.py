@@ -69,6 +69,10 @@ class SimReadout:
     object_angvel: Tensor  # (N, K, 3)
     time: Tensor  # (N,)
     faulted: Tensor  # (N,) bool: NaN targets, divergence or a MuJoCo warning; the env was reset
+    # (N, 2) newtons, right hand then left (model.HAND_BODIES): the magnitude of the net contact force between
+    # each hand and the free scene objects (boxes, strike targets), mean over the substeps; zeros in a world
+    # without free objects. None only from a backend that does not measure it.
+    hand_force: Tensor | None = None
 
 
 class SimBackend(ABC):
@@ -134,6 +138,17 @@ def object_states(model: SimModel, qpos: Tensor, qvel: Tensor) -> tuple[Tensor, 
         vel.append(qvel[:, va : va + 3])
         ang.append(quat_rotate(q, qvel[:, va + 3 : va + 6]))
     return torch.stack(pos, 1), torch.stack(rot, 1), torch.stack(vel, 1), torch.stack(ang, 1)
+
+
+def hand_contact_force(sensor: Tensor, hand_contact_adr) -> Tensor:
+    """(N, 2) ``SimReadout.hand_force`` from the substeps' sensordata (N, substeps, nsensordata): per hand, the
+    norm of the sum over the free objects of its hand-object contact sensor's net force, averaged over substeps."""
+    adr = torch.as_tensor(hand_contact_adr, dtype=torch.long, device=sensor.device)  # (2, K)
+    n = sensor.shape[0]
+    if adr.shape[1] == 0:
+        return torch.zeros(n, adr.shape[0], dtype=sensor.dtype, device=sensor.device)
+    force = sensor[..., adr[..., None] + torch.arange(1, 4, device=sensor.device)]  # (N, S, 2, K, 3)
+    return force.sum(-2).norm(dim=-1).mean(1)
 
 
 BACKENDS = ("mujoco", "mujoco_warp")

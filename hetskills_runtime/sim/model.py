@@ -3,7 +3,10 @@
 Sensors (read batched from every substep by the backends):
 - ``<body>_contact``: ``found`` and net contact ``force`` (world frame) on each body (4 values);
 - ``<actuator>_force``: actuator force of each of the 69 position actuators;
-- ``<joint>_vel``: velocity of each of the 69 hinges (with the forces: joint power).
+- ``<joint>_vel``: velocity of each of the 69 hinges (with the forces: joint power);
+- ``<object>_<hand>_contact`` (``hand`` R_Hand, then L_Hand), one per free scene object (a box, a strike
+  target) and hand: ``found`` and the net contact force between that hand and that object (4 values),
+  what ``SimReadout.hand_force`` reads (:data:`HAND_BODIES`). A world without free objects has none.
 """
 
 from __future__ import annotations
@@ -36,7 +39,15 @@ class SimConfig:
         return self.substeps / self.physics_hz
 
 
-def _sensor_block() -> str:
+HAND_BODIES = ("R_Hand", "L_Hand")
+"""The hands of ``SimReadout.hand_force``, in its column order."""
+
+
+def _hand_sensor_name(obj: str, hand: str) -> str:
+    return f"{obj}_{hand}_contact"
+
+
+def _sensor_block(free_objects: list[str] = ()) -> str:
     lines = ["  <sensor>"]
     for name in BODY_NAMES:
         lines.append(f'    <contact name="{name}_contact" body1="{name}" data="found force" reduce="netforce" num="1"/>')
@@ -46,19 +57,24 @@ def _sensor_block() -> str:
     for name in BODY_NAMES[1:]:
         for axis in "xyz":
             lines.append(f'    <jointvel name="{name}_{axis}_vel" joint="{name}_{axis}"/>')
+    for obj in free_objects:
+        for hand in HAND_BODIES:
+            lines.append(f'    <contact name="{_hand_sensor_name(obj, hand)}" body1="{hand}" body2="{obj}" data="found force" '
+                         'reduce="netforce" num="1"/>')
     lines.append("  </sensor>")
     return "\n".join(lines)
 
 
-def world_mjcf(config: SimConfig, scene=None) -> str:
-    """The humanoid with ``scene``'s objects (an object with ``mjcf_worldbody()``) and the sensors."""
+def world_mjcf(config: SimConfig, scene=None, free_objects: list[str] = ()) -> str:
+    """The humanoid with ``scene``'s objects (an object with ``mjcf_worldbody()``) and the sensors; ``free_objects``
+    (the free-jointed object bodies) get the hand-object contact sensors."""
     extra = list(scene.mjcf_worldbody()) if scene is not None else []
     if config.hold_root:
         # At the pelvis' rest pose, so the weld's reference relative pose is identity.
         extra.append(f'<body name="{ROOT_ANCHOR}" mocap="true" pos="0 0 {_standing_height(config)}"/>')
     spec = HumanoidSpec(**{**config.humanoid.__dict__, "timestep": 1.0 / config.physics_hz, "extra_worldbody": extra})
     xml = humanoid_mjcf(spec=spec)
-    blocks = _sensor_block()
+    blocks = _sensor_block(list(free_objects))
     if config.hold_root:
         blocks += f'\n  <equality>\n    <weld body1="{ROOT_ANCHOR}" body2="Pelvis" solref="0.01 1"/>\n  </equality>'
     return xml.replace("</mujoco>", blocks + "\n</mujoco>")
@@ -80,6 +96,10 @@ class SimModel:
         self.scene = scene
         self.xml = world_mjcf(self.config, scene)
         self.mj = mujoco.MjModel.from_xml_string(self.xml)
+        free = list(self._object_joints())
+        if free:  # again, with the hand-object contact sensors of the free objects (an 11 ms compile)
+            self.xml = world_mjcf(self.config, scene, free)
+            self.mj = mujoco.MjModel.from_xml_string(self.xml)
         m = self.mj
         root = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "root")
         self.root_qpos = int(m.jnt_qposadr[root])
@@ -108,6 +128,10 @@ class SimModel:
         self.contact_adr = np.array([adr(f"{b}_contact") for b in BODY_NAMES])  # 4 values each
         self.force_adr = np.array([adr(f"{b}_{a}_force") for b in BODY_NAMES[1:] for a in "xyz"])
         self.jointvel_adr = np.array([adr(f"{b}_{a}_vel") for b in BODY_NAMES[1:] for a in "xyz"])
+        # (2, K): where each hand-object contact sensor starts (found, then the force's 3 values), hands as HAND_BODIES
+        objects = list(self._object_joints())
+        self.hand_contact_adr = np.array([[adr(_hand_sensor_name(o, h)) for o in objects] for h in HAND_BODIES],
+                                         dtype=np.int64).reshape(len(HAND_BODIES), len(objects))
 
     def _object_joints(self) -> dict[str, tuple[int, int]]:
         """Free-jointed scene objects: name -> (qpos address, qvel address)."""

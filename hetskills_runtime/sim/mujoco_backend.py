@@ -4,7 +4,9 @@
 thread), so no Python runs per environment or per substep. Body poses and velocities are
 computed from the returned ``qpos``/``qvel`` by :func:`~.body_kinematics.body_state`
 (exact; sensordata lags one substep behind the returned state). Contact forces and joint
-power come from the substeps' sensordata, which is what each substep applied.
+power come from the substeps' sensordata, which is what each substep applied; so do the hands'
+contact forces on the free objects (``SimReadout.hand_force``, from the hand-object contact sensors
+that :class:`~.model.SimModel` adds for each free object).
 
 Faults: an environment whose targets are not finite holds its current pose for the step;
 one whose state diverged (non-finite, exploding velocity, or reset by MuJoCo's own
@@ -25,7 +27,7 @@ from torch import Tensor
 
 from ..character import rotations as R
 from ..character.skeleton import smpl_skeleton
-from .backend import HumanoidState, SimBackend, SimReadout, object_states
+from .backend import HumanoidState, SimBackend, SimReadout, hand_contact_force, object_states
 from . import fused_kernels
 from .body_kinematics import body_state
 from .model import SimModel
@@ -171,7 +173,9 @@ class MujocoBackend(SimBackend):
         else:
             humanoid = self._humanoid_readout(qpos.float(), qvel.float(), torch.from_numpy(sensor).float())
             humanoid["time"] = torch.from_numpy(states[:, 0].copy()).float()
-        return SimReadout(**humanoid, object_pos=objects[0], object_rot=objects[1], object_vel=objects[2], object_angvel=objects[3], faulted=faulted)
+        hands = hand_contact_force(torch.from_numpy(sensor), self.model.hand_contact_adr).float()
+        return SimReadout(**humanoid, object_pos=objects[0], object_rot=objects[1], object_vel=objects[2], object_angvel=objects[3],
+                          faulted=faulted, hand_force=hands)
 
     def _humanoid_readout(self, qpos: Tensor, qvel: Tensor, sensor: Tensor) -> dict[str, Tensor]:
         """The torch path of :func:`.fused_kernels.readout` (float32 kinematics: 1e-5 m resolution

@@ -52,6 +52,12 @@ def proprioception(body_pos: Tensor, body_rot: Tensor, body_vel: Tensor, body_an
     return torch.cat([rot6.reshape(n, -1), angvel.reshape(n, -1), vel.reshape(n, -1), height], dim=-1)
 
 
+def select_bodies(readout, rows: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """The humanoid's (body_pos, body_rot, body_vel, body_angvel) of a readout, of ``rows`` (default all)."""
+    bodies = readout.body_pos, readout.body_rot, readout.body_vel, readout.body_angvel
+    return bodies if rows is None else tuple(b[rows] for b in bodies)
+
+
 def goal_frame(
     body_pos: Tensor, body_rot: Tensor, body_vel: Tensor, body_angvel: Tensor,
     ref_pos: Tensor, ref_rot: Tensor, ref_vel: Tensor, ref_angvel: Tensor,

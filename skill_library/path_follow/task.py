@@ -33,7 +33,7 @@ from hetskills_runtime.character import rotations as R
 from hetskills_runtime.character.skeleton import part_dof_indices
 from hetskills_runtime.env.task import EpisodeStart, NoEpisodeMemory, TaskStep
 from hetskills_runtime.sim.backend import HumanoidState
-from hetskills_runtime.sim.observations import PROPRIO_DIM, proprioception
+from hetskills_runtime.sim.observations import PROPRIO_DIM, proprioception, select_bodies
 from skill_library.text_to_motion.history import StateHistory
 from skill_library.text_to_motion.task import neutral_state, standing_proprioception
 
@@ -176,10 +176,8 @@ class PathFollowTask(NoEpisodeMemory):
 
     def observe(self, readout, rows: Tensor | None = None) -> dict[str, Tensor]:
         r = readout
-        pos, rot, vel, angvel = r.body_pos, r.body_rot, r.body_vel, r.body_angvel
-        memory = self.history.sample()
-        if rows is not None:
-            pos, rot, vel, angvel, memory = pos[rows], rot[rows], vel[rows], angvel[rows], memory[rows]
+        pos, rot, vel, angvel = select_bodies(r, rows)
+        memory = self.history.sample() if rows is None else self.history.sample()[rows]
         task = path_observation(pos[:, 0], rot[:, 0], self.targets(rows))
         return {"proprioception": proprioception(pos, rot, vel, angvel), "memory": memory, "task": task}
 
