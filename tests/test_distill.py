@@ -177,15 +177,24 @@ def test_observation_groups_are_stored_apart_and_the_teacher_reads_its_privilege
     assert stats["action_loss"] > 0
 
 
-def test_update_fraction_trains_on_a_random_share_of_the_rollout():
-    algo, *_ = make(DistillConfig(steps_per_env=8, epochs=1, minibatches=2, update_fraction=0.25))
+def test_update_fraction_labels_and_trains_on_a_random_share_of_the_rollout():
+    algo, student, teacher, _ = make(DistillConfig(steps_per_env=40, epochs=1, minibatches=2, update_fraction=0.25))
+    labelled_rows = []
+    real_forward = teacher.forward
+    teacher.forward = lambda obs: (labelled_rows.append(len(obs)), real_forward(obs))[1]
     collect(algo)
-    batches = list(algo.storage.minibatches(2, torch.Generator().manual_seed(0), fraction=0.25))
-    assert [len(mb["teacher_actions"]) for mb in batches] == [3, 3]  # 8 steps x 3 envs x 0.25, in 2
+    st = algo.storage
+    share = float(st.labelled.float().mean())
+    assert 0.1 < share < 0.45  # 40 steps x 3 envs at 0.25
+    assert sum(labelled_rows) == int(st.labelled.sum())  # the teacher saw the labelled rows only
+    with torch.no_grad():
+        assert torch.allclose(st.teacher_actions[st.labelled], real_forward(st.obs[st.labelled]))
+    assert st.teacher_actions[~st.labelled].eq(0).all()
+    batches = list(st.minibatches(2, torch.Generator().manual_seed(0)))
     rows = torch.cat([mb["obs"] for mb in batches])
-    assert len({tuple(r.tolist()) for r in rows}) == 6  # disjoint draws
-    stored = {tuple(r.tolist()) for r in algo.storage.obs.flatten(0, 1)}
-    assert {tuple(r.tolist()) for r in rows} <= stored
+    labelled_obs = {tuple(r.tolist()) for r in st.obs[st.labelled]}
+    assert len(rows) == 2 * (int(st.labelled.sum()) // 2)
+    assert {tuple(r.tolist()) for r in rows} <= labelled_obs and len({tuple(r.tolist()) for r in rows}) == len(rows)
     assert set(algo.update()) >= {"loss", "action_loss"}
     with pytest.raises(ValueError, match="update_fraction"):
         DistillConfig(update_fraction=0.0)

@@ -11,14 +11,40 @@ following the last frame of its condition until every environment is done with t
 A unit fails on a fall (the pelvis below 0.3 m), on losing its condition (the skill's
 ``status``; tracking: mean body error against the reference above 0.5 m, the paper's failure
 criterion, reported apart since the character may still stand), a simulation fault, or a timeout predicate; ``on_failure`` then
-aborts that episode, skips to the next unit or retries the unit from its initialization.
+aborts that episode (its later units are "not run"), skips to the next unit, or retries the unit
+(``{retry: n}``: up to n more attempts of the episodes that failed, each from the unit's
+initialization: a spawn unit respawns, a ``from_previous`` unit is put back to the state it
+started in, humanoid and free objects; once the retries are spent the episode goes on with the
+next unit, as with skip). :attr:`UnitOutcome.attempt_log` keeps every attempt and
+:attr:`UnitOutcome.policy` what the failure policy did.
+
+What happens at a switch from unit i to unit i+1, in the same control step: unit i's per-episode
+ends are recorded (``/units``); unit i+1's encoder is put in place of unit i's (already loaded at
+compile time, so a dictionary look-up; the shared decoder stays); its initialization is applied --
+``from_previous`` (the default) changes nothing in the physics, the character and the objects
+carry on from where unit i left them, while a ``spawn`` resets the humanoid (objects stay); the
+decoder's history (the previous action) is kept with ``memory: keep`` (the default after
+``from_previous``), set to the current joint angles with ``reset`` (the default after a spawn), or
+perturbed with ``random``; then ``skill.begin`` resolves unit i+1's condition against the live
+state (a tracking clip moved onto the character, an object's pose from the simulation), and unit
+i+1's first step runs from the very state unit i's last step produced. Skills build their own
+condition history afresh in ``begin``.
+
+Layout jitter (``jitter`` metres, ``jitter_yaw`` degrees; 0 = none): per episode, seeded from
+``seed``, every spawn of the episode is shifted by one horizontal offset drawn uniformly in
+[-jitter, jitter]^2 and turned by one yaw in [-jitter_yaw, jitter_yaw], and every free scene object
+(box, strike target) by its own offset and yaw. The simulation holds one model for all episodes,
+so static objects (platforms, chairs, path markers) cannot move per episode and stay as written;
+free objects are moved through their initial states, and skills and predicates read their pose
+from the live readout (``UnitContext.state.object_pos``), so a unit that names a free object
+targets its jittered pose. :attr:`ProgramExecutor.layout` says what each episode got.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
@@ -49,6 +75,10 @@ class UnitOutcome:
     success: bool
     seconds: float
     attempts: int = 1
+    started_s: float = 0.0  # program time at the start of the last attempt
+    ended_s: float = 0.0  # program time at which the last attempt ended for this episode
+    policy: str = ""  # what on_failure did: "", "aborted", "skipped", "retried", "retried, then went on"
+    attempt_log: list[dict] = field(default_factory=list)  # every attempt: attempt, ended_by, success, seconds, started_s
 
 
 def _yaw_quat(yaw: Tensor) -> Tensor:
@@ -58,7 +88,8 @@ def _yaw_quat(yaw: Tensor) -> Tensor:
 
 class ProgramExecutor:
     def __init__(self, plan: ExecutionPlan, *, episodes: int = 1, seed: int = 0, backend: str = "mujoco",
-                 recorder=None, max_unit_seconds: float = 60.0, progress=None, end_on_fall: bool = True):
+                 recorder=None, max_unit_seconds: float = 60.0, progress=None, end_on_fall: bool = True,
+                 jitter: float = 0.0, jitter_yaw: float = 5.0):
         self.plan = plan
         self.program = plan.program
         self.episodes = episodes
@@ -77,6 +108,30 @@ class ProgramExecutor:
         self.time = 0.0
         self.prev_action = torch.zeros(episodes, NUM_DOFS)
         self.swap_seconds: list[float] = []
+        if jitter < 0 or jitter_yaw < 0:
+            raise ValueError(f"jitter must be >= 0 m and jitter_yaw >= 0 degrees, got {jitter:g} and {jitter_yaw:g}")
+        self.jitter = float(jitter)
+        self.jitter_yaw = float(jitter_yaw) if jitter > 0 else 0.0
+        self._memory_generator = torch.Generator().manual_seed(seed * 7919 + 11)
+        self._draw_layout()
+
+    # -- layout jitter ------------------------------------------------------------------
+    def _draw_layout(self) -> None:
+        """Per-episode offsets of the spawn and of every free object (zeros without jitter)."""
+        n, k = self.episodes, len(self.object_names)
+        g = torch.Generator().manual_seed(self.seed * 104729 + 3)  # apart from the hinge noise's stream
+        yaw = math.radians(self.jitter_yaw)
+        uniform = lambda *shape, scale: (2 * torch.rand(*shape, generator=g) - 1) * scale  # noqa: E731
+        self.spawn_offset, self.spawn_yaw = uniform(n, 2, scale=self.jitter), uniform(n, scale=yaw)
+        self.object_offset, self.object_yaw = uniform(n, k, 2, scale=self.jitter), uniform(n, k, scale=yaw)
+        self.layout = [
+            {"episode": e, "spawn": {"offset": [round(float(v), 6) for v in self.spawn_offset[e]],
+                                     "yaw_deg": round(math.degrees(float(self.spawn_yaw[e])), 4)},
+             "objects": {name: {"offset": [round(float(v), 6) for v in self.object_offset[e, j]],
+                                "yaw_deg": round(math.degrees(float(self.object_yaw[e, j])), 4)}
+                         for j, name in enumerate(self.object_names)}}
+            for e in range(n)
+        ]
 
     # -- initialization -----------------------------------------------------------------
     def _spawn_state(self, spawn) -> HumanoidState:
@@ -100,26 +155,52 @@ class ProgramExecutor:
             state.root_angvel = R.quat_rotate(q, state.root_angvel)
             if spawn.position is not None:
                 state.root_pos[:, :2] = torch.tensor(spawn.position, dtype=torch.float32)
+        if self.jitter > 0:  # the episode's spawn offset: a turn about the root, then a shift
+            q = _yaw_quat(self.spawn_yaw)
+            state.root_rot = R.quat_mul(q, state.root_rot)
+            state.root_vel = R.quat_rotate(q, state.root_vel)
+            state.root_angvel = R.quat_rotate(q, state.root_angvel)
+            state.root_pos[:, :2] = state.root_pos[:, :2] + self.spawn_offset
         g = torch.Generator().manual_seed(self.seed)
         noise = 0.02 * torch.randn(n, NUM_DOFS, generator=g)
         noise[0] = 0.0  # episode 0 starts exactly as written
         state.hinge_pos = state.hinge_pos + noise
         if self.object_names:
             initial_pos, initial_rot = self.program.scene.initial_object_pose(n)
+            if self.jitter > 0:  # each free object's own offset and turn about its origin
+                initial_pos[..., :2] = initial_pos[..., :2] + self.object_offset
+                initial_rot = R.quat_mul(_yaw_quat(self.object_yaw), initial_rot)
             state.object_pos, state.object_rot = initial_pos, initial_rot
         return state
 
-    def _initialize(self, unit, env_ids: Tensor) -> None:
+    def _initialize(self, unit, env_ids: Tensor, start: "tuple[HumanoidState, Tensor] | None" = None) -> None:
+        """Apply ``unit``'s initialization to ``env_ids``; ``start`` (a retry): the state and previous
+        action the unit's first attempt started from."""
         init = unit.initialization
         if not init.starts_from_previous or self.time == 0.0:
             state = self._spawn_state(init.spawn).select(env_ids)
             if self.time > 0.0 and self.object_names:  # a respawn later in the program leaves the objects where they are
-                current = self.sim.readout()
-                state.object_pos, state.object_rot = current.object_pos[env_ids], current.object_rot[env_ids]
+                current = self.sim.readout() if start is None else None
+                state.object_pos = current.object_pos[env_ids] if start is None else start[0].object_pos
+                state.object_rot = current.object_rot[env_ids] if start is None else start[0].object_rot
             self.sim.reset(env_ids, state)
             self.prev_action[env_ids] = state.hinge_pos
+        elif start is not None:  # a retry of a from_previous unit: back to where its first attempt started
+            self.sim.reset(env_ids, start[0])
+            self.prev_action[env_ids] = start[1]
+        elif init.resolved_memory == "reset":  # from the previous state, with a fresh history: the current angles
+            self.prev_action[env_ids] = self.sim.readout().hinge_pos[env_ids]
         if init.resolved_memory == "random":
-            self.prev_action[env_ids] += 0.1 * torch.randn(len(env_ids), NUM_DOFS)
+            self.prev_action[env_ids] += 0.1 * torch.randn(len(env_ids), NUM_DOFS, generator=self._memory_generator)
+
+    def _snapshot(self, env_ids: Tensor) -> tuple[HumanoidState, Tensor]:
+        """The state of ``env_ids`` now (humanoid and free objects) and their previous action, for a retry."""
+        r = self.sim.readout()
+        state = HumanoidState(r.body_pos[env_ids, 0].clone(), r.body_rot[env_ids, 0].clone(), r.body_vel[env_ids, 0].clone(),
+                              r.body_angvel[env_ids, 0].clone(), r.hinge_pos[env_ids].clone(), r.hinge_vel[env_ids].clone())
+        if self.object_names:
+            state.object_pos, state.object_rot = r.object_pos[env_ids].clone(), r.object_rot[env_ids].clone()
+        return state, self.prev_action[env_ids].clone()
 
     # -- running ------------------------------------------------------------------------
     def run(self) -> list[UnitOutcome]:
@@ -127,38 +208,59 @@ class ProgramExecutor:
         alive = torch.ones(self.episodes, dtype=torch.bool)
         for index, unit in enumerate(self.program.units):
             name = unit.name or f"{index}:{unit.skill}"
-            attempts_left = unit.on_failure.retry if isinstance(unit.on_failure, Retry) else 0
+            retries = unit.on_failure.retry if isinstance(unit.on_failure, Retry) else 0
             todo = alive.nonzero().flatten()
             results: dict[int, UnitOutcome] = {}
+            logs: dict[int, list[dict]] = {int(e): [] for e in todo}
+            row = {int(e): k for k, e in enumerate(todo)}  # env -> row of the first attempt's start state
             attempt = 1
             while len(todo):
-                ended_by, success, seconds = self._run_unit(index, unit, todo)
+                again = None
+                if attempt > 1:
+                    rows = torch.tensor([row[int(e)] for e in todo])
+                    again = (self._start_state[0].select(rows), self._start_state[1][rows])
+                started = self.time
+                ended_by, success, seconds = self._run_unit(index, unit, todo, again, keep_start=attempt == 1 and retries > 0)
                 for k, env in enumerate(todo.tolist()):
-                    results[env] = UnitOutcome(index, name, unit.skill, env, ended_by[k], bool(success[k]), float(seconds[k]), attempt)
+                    logs[env].append({"attempt": attempt, "ended_by": ended_by[k], "success": bool(success[k]),
+                                      "seconds": round(float(seconds[k]), 6), "started_s": round(started, 6)})
+                    results[env] = UnitOutcome(index, name, unit.skill, env, ended_by[k], bool(success[k]), float(seconds[k]), attempt,
+                                               started, started + float(seconds[k]), "", logs[env])
                 failed = todo[~success]
-                if attempts_left > 0 and len(failed):
-                    attempts_left -= 1
+                if attempt <= retries and len(failed):
                     attempt += 1
                     todo = failed
                     continue
                 break
             for env in range(self.episodes):
                 if env in results:
-                    outcomes.append(results[env])
-                    if not results[env].success and unit.on_failure == "abort":
+                    out = results[env]
+                    if out.success:
+                        out.policy = "retried" if out.attempts > 1 else ""
+                    elif unit.on_failure == "abort":
+                        out.policy = "aborted"
                         alive[env] = False
+                    elif unit.on_failure == "skip":
+                        out.policy = "skipped"
+                    else:
+                        out.policy = "retried, then went on"
+                    outcomes.append(out)
                 else:
-                    outcomes.append(UnitOutcome(index, name, unit.skill, env, "not run (aborted earlier)", False, 0.0, 0))
+                    outcomes.append(UnitOutcome(index, name, unit.skill, env, "not run (aborted earlier)", False, 0.0, 0,
+                                                self.time, self.time, "not run"))
         return outcomes
 
-    def _run_unit(self, index: int, unit, env_ids: Tensor) -> tuple[list[str], Tensor, Tensor]:
-        """One unit in episodes ``env_ids``: the one control loop of every skill."""
+    def _run_unit(self, index: int, unit, env_ids: Tensor, start=None, keep_start: bool = False) -> tuple[list[str], Tensor, Tensor]:
+        """One unit in episodes ``env_ids``: the one control loop of every skill (``start``: see :meth:`_initialize`;
+        ``keep_start``: keep the state after the initialization for retries)."""
         skill = skills.get(unit.skill)
         start = time.perf_counter()
         encoder = self.plan.encoders[unit.skill]
         self.swap_seconds.append(time.perf_counter() - start)
         program_time = self.time
-        self._initialize(unit, env_ids)
+        self._initialize(unit, env_ids, start)
+        if keep_start:
+            self._start_state = self._snapshot(env_ids)
         n = len(env_ids)
         readout = self.sim.readout()
         context = UnitContext(_Rows(readout, env_ids), self.library, self.program.scene,

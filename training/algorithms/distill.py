@@ -40,9 +40,11 @@ class DistillConfig:
     lambda_mr: float = 1e-3
     lambda_ar: float = 5e-3  # 0 for VR tracking (the paper omits L_ar there)
     ar_phi: float = 0.99
-    # Share of the stored rollout each epoch trains on (a fresh random subset per epoch). DAgger's
-    # labels stay valid whichever states are drawn; below 1 the update costs proportionally less,
-    # which on a CPU is what bounds the throughput (the student's backward dominates).
+    # Share of the rollout the update trains on. Below 1, each step the teacher labels a random
+    # ``update_fraction`` of the environments (the others' states are stored unlabelled: the
+    # normalisers still see them), and each epoch trains on the labelled samples. DAgger's labels stay
+    # valid whichever states are drawn; on a CPU the teacher's forward and the student's backward are
+    # what bound the throughput, and both shrink in proportion.
     update_fraction: float = 1.0
 
     def __post_init__(self) -> None:
@@ -64,6 +66,7 @@ class DistillStorage:
         self.teacher_actions = torch.zeros(steps, num_envs, action_dim)
         self.prev_latents = torch.zeros(steps, num_envs, latent_dim)
         self.has_prev = torch.zeros(steps, num_envs)
+        self.labelled = torch.ones(steps, num_envs, dtype=torch.bool)
         self.step = 0
 
     @property
@@ -75,18 +78,24 @@ class DistillStorage:
     def full(self) -> bool:
         return self.step == self.steps
 
-    def add(self, obs: Tensor, teacher_actions: Tensor, prev_latents: Tensor, has_prev: Tensor) -> None:
+    def add(self, obs: Tensor, teacher_actions: Tensor, prev_latents: Tensor, has_prev: Tensor,
+            labelled: Tensor | None = None) -> None:
+        """One step; ``labelled`` (N,) bool marks the rows ``teacher_actions`` holds labels for (default all)."""
         if self.full:
             raise RuntimeError("DistillStorage is full: call update() first")
         t = self.step
         self.observations.put(t, obs)
         self.teacher_actions[t], self.prev_latents[t], self.has_prev[t] = teacher_actions, prev_latents, has_prev
+        self.labelled[t] = True if labelled is None else labelled
         self.step += 1
 
-    def minibatches(self, count: int, generator: torch.Generator, fraction: float = 1.0) -> Iterator[dict[str, Tensor]]:
-        """``count`` disjoint random minibatches covering ``fraction`` of the stored samples."""
-        total = self.step * self.num_envs
-        order = torch.randperm(total, generator=generator)[: max(count, round(total * fraction))]
+    def minibatches(self, count: int, generator: torch.Generator) -> Iterator[dict[str, Tensor]]:
+        """``count`` disjoint random minibatches covering the labelled samples."""
+        labelled = self.labelled[: self.step].flatten().nonzero().squeeze(1)
+        if len(labelled) == 0:
+            raise RuntimeError("no labelled sample in the rollout: raise update_fraction or steps_per_env")
+        order = labelled[torch.randperm(len(labelled), generator=generator)]
+        count = min(count, len(order))
         obs = self.observations.flattened(self.step)
         flat = {
             "teacher_actions": self.teacher_actions[: self.step].flatten(0, 1),
@@ -163,13 +172,23 @@ class Distill:
         if isinstance(obs, dict) and "privileged" in obs and not self.student_sees_privileged:
             obs = type(obs)({k: v for k, v in obs.items() if k != "privileged"})
         action, z = self.student(obs)
-        label = self.teacher(teacher_obs)
-        if isinstance(label, tuple):  # a policy's (action, latents), e.g. the stage-1 tracker's
-            label = label[0]
+        labelled = None
+        if self.cfg.update_fraction < 1.0:
+            labelled = torch.rand(len(action), generator=self.generator) < self.cfg.update_fraction
+            rows = labelled.nonzero().squeeze(1)
+            label = torch.zeros_like(action)
+            if len(rows):
+                label[rows] = self._label(select(teacher_obs, rows))
+        else:
+            label = self._label(teacher_obs)
         prev_z = torch.where(self.has_prev[:, None] > 0, self.prev_z, z)
-        self.storage.add(obs, label, prev_z, self.has_prev)
+        self.storage.add(obs, label, prev_z, self.has_prev, labelled)
         self._z = z
         return action
+
+    def _label(self, teacher_obs) -> Tensor:
+        label = self.teacher(teacher_obs)
+        return label[0] if isinstance(label, tuple) else label  # a policy's (action, latents), e.g. the tracker's
 
     def process_env_step(self, reward: Tensor | None, terminated: Tensor, truncated: Tensor, info: dict | None = None) -> None:
         """After the environment stepped with ``act``'s action: a done episode has no previous latent
@@ -181,14 +200,14 @@ class Distill:
         self.has_prev = (~dones.bool()).float()
 
     def update(self) -> dict[str, float]:
-        """``epochs`` passes of ``minibatches`` Adam steps over the stored rollout (``update_fraction``
-        of it per pass), which is then cleared."""
+        """``epochs`` passes of ``minibatches`` Adam steps over the labelled samples of the stored rollout,
+        which is then cleared."""
         if self.storage.step == 0:
             raise RuntimeError("update() with an empty rollout")
         sums: dict[str, float] = {}
         batches = 0
         for _ in range(self.cfg.epochs):
-            for mb in self.storage.minibatches(self.cfg.minibatches, self.generator, self.cfg.update_fraction):
+            for mb in self.storage.minibatches(self.cfg.minibatches, self.generator):
                 logged = self.loss(mb)
                 self.optimizer.zero_grad()
                 logged["loss"].backward()
