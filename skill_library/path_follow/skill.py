@@ -62,6 +62,11 @@ class PathFollowSkill(Skill):
     encoder_config = PathFollowEncoderConfig
     condition = PathFollowEncoder.condition
 
+    def evaluation(self):
+        from skill_library import downstream_eval
+
+        return downstream_eval
+
     def __init__(self, task: PathFollowTaskConfig | None = None):
         self.task = task or PathFollowTaskConfig()
 

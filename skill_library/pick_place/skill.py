@@ -94,6 +94,11 @@ def platform_under(scene, box: Box, pos: Tensor) -> Platform | None:
 class _PickPlaceSkill(Skill):
     encoder_cls: type = PickUpEncoder
 
+    def evaluation(self):
+        from skill_library import downstream_eval
+
+        return downstream_eval
+
     def encoder_class(self):
         return self.encoder_cls
 

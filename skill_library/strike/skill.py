@@ -54,6 +54,11 @@ class StrikeSkill(Skill):
     encoder_config = StrikeEncoderConfig
     condition = StrikeEncoder.condition
 
+    def evaluation(self):
+        from skill_library import downstream_eval
+
+        return downstream_eval
+
     def __init__(self, task: StrikeTaskConfig | None = None):
         self.task = task or StrikeTaskConfig()
 

@@ -1,0 +1,352 @@
+"""Evaluate a stage-4 downstream skill (path_follow, strike, pick_up, carry_to, put_down) in its own training task.
+
+The exported checkpoint (``<root>/<skill>.{safetensors,json}``) is run with the frozen shared decoder in the task env
+it was trained in (the manifest's ``training.config``: its ``env`` and ``task``; ``num_envs`` is the evaluation's),
+with the deterministic policy: the mean latent ``z_hat`` (no exploration noise) decoded into PD targets. Episodes are
+batched: environment slot ``i`` runs episodes ``i, i + n, i + 2n, ...`` (auto-reset by the env), so every episode
+counts whatever its length. Per episode: success by the task's rule (:data:`RULES`), the summed reward, the length,
+and why it ended (``success``, ``fall``, ``lost``: the task's other terminations, off the path or the box dropped,
+``fault``: a simulation fault, ``timeout``: the env's time limit, ``missed``: the task's own end without success).
+The gate weights ``alpha`` (parts x M prompts) of every step of episode 0 are recorded (:func:`draw_gate_heatmap`
+draws them as the paper's fig. MoE_weight).
+
+Success rules (each judged from the readout and the task's state before the env's auto-reset):
+
+* ``path_follow``: the episode ends with the target at the path's end (not terminated: no fall, never 1.5 m off)
+  and the root-target distance averaged over the episode below ``PATH_FOLLOW_MEAN_DISTANCE`` (0.5 m);
+* ``strike``: the target tilted past the task's ``knocked_angle`` (78 degrees) before the episode ended;
+* ``pick_up``: the box's lowest corner reached the task's ``target_height`` (0.8 m);
+* ``carry_to``: at some step the path's target had reached its end, the root was within ``REACH_RADIUS`` (the
+  program language's ``reached`` radius) of the path's end beside the platform, and the box was held (its lowest
+  corner above ``drop_height``, both hands within ``grasp_radius`` of its faces);
+* ``put_down``: the task's own success (the box placed on the platform, still, and released).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import torch
+from torch import Tensor
+
+from hetskills_runtime.config import from_dict
+from hetskills_runtime.env.batched import EnvConfig
+from skill_library.evaluation import evaluating, json_number
+from skill_library.language_prior import LanguageGuidedPolicy
+from skill_library.path_follow.task import PathFollowTaskConfig, end_time, make_path_follow_env
+from skill_library.pick_place import common as C
+from skill_library.pick_place.skill import REACH_RADIUS
+from skill_library.pick_place.task_carry_to import CarryToTaskConfig, make_carry_to_env
+from skill_library.pick_place.task_pick_up import PickUpTaskConfig, make_pick_up_env
+from skill_library.pick_place.task_put_down import PutDownTaskConfig, make_put_down_env
+from skill_library.strike.task import StrikeTaskConfig, make_strike_env
+
+__all__ = ["SKILLS", "RULES", "SuccessRule", "DownstreamEval", "EpisodeResult", "load_downstream_policy", "make_eval_env",
+           "evaluate_downstream", "episode_success", "failure_reason", "draw_gate_heatmap", "PATH_FOLLOW_MEAN_DISTANCE"]
+
+PATH_FOLLOW_MEAN_DISTANCE = 0.5  # m, the episode's mean root-target distance for a followed path
+REASONS = ("success", "fall", "lost", "fault", "timeout", "missed")
+
+
+# -- the success rules: per step, "does the condition hold now" -------------------------------------------------------
+def path_follow_met(task, r, step) -> Tensor:
+    """The moving target has reached the path's end (the rest of the rule is judged on the episode, see :func:`episode_success`)."""
+    return task.env.elapsed >= end_time(task.cumulative, task.speed, task.cfg.acceleration) - 1e-6
+
+
+def strike_met(task, r, step) -> Tensor:
+    return step.info["knocked_down"].clone()  # tilt > knocked_angle, sticky within the episode
+
+
+def pick_up_met(task, r, step) -> Tensor:
+    box_pos, box_rot = task.box_pose(r)
+    return C.lowest_corner(box_pos, box_rot, task.box_size) >= task.cfg.target_height
+
+
+def carry_to_met(task, r, step) -> Tensor:
+    cfg = task.cfg
+    box_pos, box_rot = task.box_pose(r)
+    _, _, d_r, d_l = task.grasp(r.body_pos, box_pos, box_rot)
+    held = (C.lowest_corner(box_pos, box_rot, task.box_size) >= cfg.drop_height) & (d_r <= cfg.grasp_radius) & (d_l <= cfg.grasp_radius)
+    at_end = task.env.elapsed >= end_time(task.cumulative, task.speed, cfg.acceleration) - 1e-6
+    near = (r.body_pos[:, 0, :2] - task.points[:, -1]).norm(dim=-1) <= REACH_RADIUS
+    return at_end & near & held & ~step.terminated
+
+
+def put_down_met(task, r, step) -> Tensor:
+    return step.info["placed"].clone()
+
+
+@dataclass(frozen=True)
+class SuccessRule:
+    text: str  # written in the report
+    met: Callable  # (task, readout, TaskStep) -> (N,) bool: the condition holds at this step
+    at_end: bool = False  # True: judged on the episode's last step (and not terminated); False: at any step
+    max_mean_distance: float | None = None  # the episode's mean info["target_distance"] must be below this
+
+
+RULES: dict[str, SuccessRule] = {
+    "path_follow": SuccessRule(f"ends with the target at the path's end, not terminated, mean root-target distance < "
+                               f"{PATH_FOLLOW_MEAN_DISTANCE:g} m", path_follow_met, at_end=True,
+                               max_mean_distance=PATH_FOLLOW_MEAN_DISTANCE),
+    "strike": SuccessRule("the target tilted past the knocked-down angle (78 deg) before the episode ended", strike_met),
+    "pick_up": SuccessRule("the box's lowest corner reached the lift target height (0.8 m)", pick_up_met),
+    "carry_to": SuccessRule(f"at some step: the path's target at its end, the root within {REACH_RADIUS:g} m of the path's end, "
+                            "the box held (lowest corner above the drop height, both hands within the grasp radius)", carry_to_met),
+    "put_down": SuccessRule("the box placed on the platform, still, and released (the task's success)", put_down_met),
+}
+
+# skill -> (task config class, env factory)
+SKILLS: dict[str, tuple[type, Callable]] = {
+    "path_follow": (PathFollowTaskConfig, make_path_follow_env),
+    "strike": (StrikeTaskConfig, make_strike_env),
+    "pick_up": (PickUpTaskConfig, make_pick_up_env),
+    "carry_to": (CarryToTaskConfig, make_carry_to_env),
+    "put_down": (PutDownTaskConfig, make_put_down_env),
+}
+
+
+def episode_success(rule: SuccessRule, met_any: bool, met_last: bool, terminated: bool, faulted: bool,
+                    mean_distance: float | None) -> bool:
+    if faulted:
+        return False
+    ok = (met_last and not terminated) if rule.at_end else met_any
+    if ok and rule.max_mean_distance is not None:
+        ok = mean_distance is not None and mean_distance < rule.max_mean_distance
+    return bool(ok)
+
+
+def failure_reason(success: bool, terminated: bool, fallen: bool, faulted: bool, task_truncated: bool) -> str:
+    if success:
+        return "success"
+    if faulted:
+        return "fault"
+    if terminated:
+        return "fall" if fallen else "lost"
+    return "missed" if task_truncated else "timeout"
+
+
+# -- loading ------------------------------------------------------------------------------------------------------------
+def load_downstream_policy(skill: str, root=None) -> tuple[LanguageGuidedPolicy, dict]:
+    """The skill's exported encoder over the shared decoder as a deterministic :class:`LanguageGuidedPolicy`, and its manifest."""
+    from hetskills_runtime.skills import check_compatible, load_decoder, load_skill
+
+    if skill not in SKILLS:
+        raise ValueError(f"unknown downstream skill {skill!r} (one of {', '.join(SKILLS)})")
+    decoder, decoder_manifest = load_decoder(root, frozen=True)
+    encoder, manifest = load_skill(skill, root, frozen=True)
+    check_compatible(decoder_manifest, manifest)
+    return LanguageGuidedPolicy(encoder.prior, encoder.mixture, decoder).eval(), manifest
+
+
+def make_eval_env(skill: str, manifest: dict, num_envs: int, seed: int, max_episode_seconds: float | None = None):
+    """The skill's training task env from its manifest's ``training.config`` (``env``, ``task``), ``num_envs`` wide."""
+    task_class, make_env = SKILLS[skill]
+    config = (manifest.get("training") or {}).get("config") or {}
+    env_cfg = from_dict(EnvConfig, dict(config.get("env") or {}), "training.config.env")
+    env_cfg.num_envs = num_envs
+    if max_episode_seconds is not None:
+        env_cfg.max_episode_seconds = max_episode_seconds
+    task_cfg = from_dict(task_class, dict(config.get("task") or {}), "training.config.task")
+    return make_env(env_cfg, task_cfg, seed=seed)
+
+
+def prompt_labels(part_names: list[str], manifest: dict) -> dict[str, list[str]]:
+    """{part: its M prompts}: the arm part's arm prompts, the other parts' body prompts (as the stage encoded them)."""
+    prompts = (manifest.get("training") or {}).get("prompts") or {}
+    return {p: list(prompts.get("arm" if p == "arm" else "body") or []) for p in part_names}
+
+
+# -- the loop -------------------------------------------------------------------------------------------------------------
+@dataclass
+class EpisodeResult:
+    index: int  # episode i ran in environment slot i % num_envs
+    success: bool
+    reason: str
+    reward: float
+    length: int  # control steps
+    mean_target_distance: float | None
+
+
+@dataclass
+class DownstreamEval:
+    skill: str
+    rule: str
+    episodes: list[EpisodeResult]
+    dt: float
+    wall_time_s: float
+    gates: dict = field(default_factory=dict)  # parts, prompts, weights {part: [[alpha_m] per step]} of episode 0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def success_rate(self) -> float:
+        return sum(e.success for e in self.episodes) / len(self.episodes) if self.episodes else float("nan")
+
+    @property
+    def mean_reward(self) -> float:
+        return sum(e.reward for e in self.episodes) / len(self.episodes) if self.episodes else float("nan")
+
+    @property
+    def mean_length(self) -> float:
+        return sum(e.length for e in self.episodes) / len(self.episodes) if self.episodes else float("nan")
+
+    def reasons(self) -> dict[str, int]:
+        return {k: sum(e.reason == k for e in self.episodes) for k in REASONS}
+
+    def to_dict(self) -> dict:
+        return {"skill": self.skill, "rule": self.rule, "episodes": len(self.episodes), "success_rate": json_number(self.success_rate),
+                "mean_reward": json_number(self.mean_reward), "mean_length_steps": json_number(self.mean_length),
+                "mean_length_s": json_number(self.mean_length * self.dt), "reasons": self.reasons(), "wall_time_s": self.wall_time_s,
+                "extra": self.extra, "episode_results": [{k: json_number(v) for k, v in vars(e).items()} for e in self.episodes],
+                "gates": self.gates}
+
+
+@torch.no_grad()
+def evaluate_downstream(policy: LanguageGuidedPolicy, env, skill: str, episodes: int, labels: dict[str, list[str]] | None = None,
+                        options: dict | None = None, progress=None) -> DownstreamEval:
+    """Run ``episodes`` episodes of ``env`` (the skill's task env) with the deterministic ``policy`` (see the module doc).
+
+    ``options`` (the task's reset options, e.g. strike's ``target_pos``) set every episode's start; by default the task draws them.
+    ``labels``: {part: its prompts} for the gate rows. Results are in episode order."""
+    if episodes < 1:
+        raise ValueError("episodes must be at least 1")
+    begin, rule, task, n = time.perf_counter(), RULES[skill], env.task, env.num_envs
+    quota = torch.tensor([len(range(i, episodes, n)) for i in range(n)])
+    done_count = torch.zeros(n, dtype=torch.long)
+    step_info: dict[str, Tensor] = {}
+    original = task.evaluate
+
+    def evaluate(r, actions, prev_action):  # sees the readout and the task's state before the env restarts an episode
+        step = original(r, actions, prev_action)
+        step_info["met"] = rule.met(task, r, step).bool()
+        step_info["task_truncated"] = step.truncated.clone()
+        return step
+
+    task.evaluate = evaluate
+    reward, length = torch.zeros(n, dtype=torch.float64), torch.zeros(n, dtype=torch.long)
+    met_any, distance_sum = torch.zeros(n, dtype=torch.bool), torch.zeros(n, dtype=torch.float64)
+    parts = list(policy.part_names)
+    weights: dict[str, list[list[float]]] = {p: [] for p in parts}
+    results: list[EpisodeResult] = []
+    try:
+        with evaluating(policy, env):
+            obs = env.reset(None, options)
+            while bool((done_count < quota).any()):
+                z, alpha = policy.latents(obs)
+                if done_count[0] == 0:
+                    for p in parts:
+                        weights[p].append([round(float(a), 5) for a in alpha[p][0]])
+                obs, r, terminated, truncated, info = env.step(policy.decode(obs, z))
+                reward += r.double()
+                length += 1
+                met_any |= step_info["met"]
+                if "target_distance" in info:
+                    distance_sum += info["target_distance"].double()
+                for i in (terminated | truncated).nonzero().flatten().tolist():
+                    if done_count[i] < quota[i]:
+                        steps = int(length[i])
+                        mean_d = float(distance_sum[i] / steps) if "target_distance" in info else None
+                        term, fault = bool(terminated[i]), bool(info["faulted"][i])
+                        ok = episode_success(rule, bool(met_any[i]), bool(step_info["met"][i]), term, fault, mean_d)
+                        fallen = bool(info["fallen"][i]) if "fallen" in info else False
+                        reason = failure_reason(ok, term, fallen, fault, bool(step_info["task_truncated"][i]))
+                        results.append(EpisodeResult(i + n * int(done_count[i]), ok, reason, float(reward[i]), steps, mean_d))
+                        done_count[i] += 1
+                        if progress is not None:
+                            progress(len(results), episodes)
+                    reward[i], length[i], met_any[i], distance_sum[i] = 0.0, 0, False, 0.0
+                if options is not None and "done_ids" in info:  # the restarted episodes start as the options say, too
+                    ids = info["done_ids"]
+                    env.reset(ids, {k: v[ids] if torch.is_tensor(v) and v.ndim and len(v) == n else v for k, v in options.items()})
+                    obs = env.observe()
+    finally:
+        task.evaluate = original
+    labels = labels or {}
+    gates = {"parts": parts, "prompts": {p: labels.get(p) or [f"prompt {m}" for m in range(policy.prior.num_branches)] for p in parts},
+             "dt": env.dt, "weights": weights}
+    results.sort(key=lambda e: e.index)
+    return DownstreamEval(skill, rule.text, results, env.dt, round(time.perf_counter() - begin, 2), gates,
+                          {"num_envs": n, "max_episode_seconds": env.cfg.max_episode_seconds})
+
+
+# -- the gate heatmap (PIL) -----------------------------------------------------------------------------------------------
+_VIRIDIS = ((68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37))
+CELL_H, TOP, BOTTOM, PAD, BAR_W = 22, 30, 44, 10, 70
+
+
+def colour(value: float) -> tuple[int, int, int]:
+    """viridis-like colour of ``value`` in [0, 1]."""
+    x = min(max(float(value), 0.0), 1.0) * (len(_VIRIDIS) - 1)
+    i = min(int(x), len(_VIRIDIS) - 2)
+    u = x - i
+    return tuple(int(round(a + u * (b - a))) for a, b in zip(_VIRIDIS[i], _VIRIDIS[i + 1]))
+
+
+def _font(size: int = 12):
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1
+        return ImageFont.load_default()
+
+
+def draw_gate_heatmap(gates: dict, path: str | Path, title: str = "", max_width: int = 1600) -> tuple[int, int]:
+    """The gate weights (rows: each part's prompts, labelled; columns: control steps) as a PNG; returns its (width, height).
+
+    Each step is ``cell_w = clamp(max_width // T, 1, 6)`` pixels wide; the height is ``TOP + rows * CELL_H + BOTTOM``."""
+    from PIL import Image, ImageDraw
+
+    parts, weights = gates["parts"], gates["weights"]
+    steps = len(weights[parts[0]]) if parts else 0
+    if steps == 0:
+        raise ValueError("no gate weights recorded")
+    rows = [(p, m, label) for p in parts for m, label in enumerate(gates["prompts"][p])]
+    font = _font(12)
+    labels = [f"{p}: {label if len(label) <= 48 else label[:47] + '...'}" for p, _, label in rows]
+    left = PAD + int(max(font.getlength(s) for s in labels)) + PAD
+    cell_w = max(1, min(6, max_width // steps))
+    width, height = left + steps * cell_w + PAD + BAR_W, TOP + len(rows) * CELL_H + BOTTOM
+    img = Image.new("RGB", (width, height), "white")
+    draw = ImageDraw.Draw(img)
+    draw.text((PAD, 8), title or "gate weights alpha per part and prompt (episode 0)", fill="black", font=font)
+    for k, ((p, m, _), text) in enumerate(zip(rows, labels)):
+        y = TOP + k * CELL_H
+        draw.text((PAD, y + 4), text, fill="black", font=font)
+        for t, alpha in enumerate(weights[p]):
+            draw.rectangle([left + t * cell_w, y, left + (t + 1) * cell_w - 1, y + CELL_H - 1], fill=colour(alpha[m]))
+        if k and p != rows[k - 1][0]:  # a line between parts
+            draw.line([left, y, left + steps * cell_w - 1, y], fill="white", width=2)
+    # the time axis, in seconds
+    bottom, dt = TOP + len(rows) * CELL_H, float(gates.get("dt", 1.0))
+    total = steps * dt
+    tick = next(s for s in (0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50, 100, 1e9) if total / s <= 10)
+    for j in range(int(total / tick + 1e-9) + 1):
+        x = left + int(round(j * tick / dt * cell_w))
+        draw.line([x, bottom, x, bottom + 4], fill="black")
+        draw.text((x - 6, bottom + 6), f"{j * tick:g}", fill="black", font=font)
+    draw.text((left, bottom + 24), "time (s)", fill="black", font=font)
+    # the colour bar, 0 at the bottom, 1 at the top
+    bx, bar_h = left + steps * cell_w + PAD, len(rows) * CELL_H
+    for yy in range(bar_h):
+        draw.line([bx, TOP + yy, bx + 14, TOP + yy], fill=colour(1.0 - yy / max(1, bar_h - 1)))
+    for v in (0.0, 0.5, 1.0):
+        draw.text((bx + 20, TOP + int((1 - v) * (bar_h - 12))), f"{v:g}", fill="black", font=font)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    img.save(path)
+    return width, height
+
+
+def summary_rows(result: DownstreamEval) -> list[tuple[str, str]]:
+    """(figure, value) rows of the report table."""
+    reasons = result.reasons()
+    n = len(result.episodes)
+    ok = reasons["success"]
+    return [("episodes", str(n)), ("success rate", f"{100 * result.success_rate:.1f}% ({ok}/{n})"),
+            ("mean episode reward", f"{result.mean_reward:.3f}"),
+            ("mean episode length", f"{result.mean_length:.1f} steps ({result.mean_length * result.dt:.2f} s)"),
+            ("failures", ", ".join(f"{k} {reasons[k]}" for k in REASONS[1:])), ("wall time", f"{result.wall_time_s:.1f} s"),
+            ("success rule", result.rule)]
