@@ -180,21 +180,31 @@ def exec_program(
     out: Path = typer.Option(Path("out/run"), "--out", help="folder for run.mcap, run.mp4 and results.json"),
     episodes: int = typer.Option(1, "--episodes", min=1, help="episodes run side by side (different seeds)"),
     seed: int = typer.Option(0, "--seed"),
-    video: bool = typer.Option(False, "--video", help="also write run.mp4 (episode 0)"),
+    jitter: float = typer.Option(0.0, "--jitter", min=0.0, help="per episode, shift each spawn and each free scene object "
+                                 "(box, strike target) horizontally by up to this many metres (seeded by --seed)"),
+    jitter_yaw: float = typer.Option(5.0, "--jitter-yaw", min=0.0, help="with --jitter: and turn them by up to this many degrees"),
+    video: bool = typer.Option(False, "--video", help="also write run.mp4 (one episode; several: a grid, one tile per episode)"),
     backend: str = typer.Option("mujoco", "--backend", help="mujoco or mujoco_warp"),
     max_unit_seconds: float = typer.Option(60.0, "--max-unit-seconds", help="stop a unit that has not ended after this long"),
     skills: Optional[Path] = typer.Option(None, "--skills", help="skill checkpoint folder (default: $HETSKILLS_SKILLS or the shipped ones)"),
     library: Optional[Path] = LibraryOption,
 ) -> None:
-    """Run a skill program: one simulation, the shared decoder, the units' encoders swapped in turn."""
+    """Run a skill program: one simulation, the shared decoder, the units' encoders swapped in turn.
+    Writes run.mcap and results.json (per unit: success rate over the episodes, mean duration,
+    failure reasons; per switch: how often the next unit failed within 2 s; the share of episodes
+    that completed every unit) and prints the same as tables."""
     import json
 
     from ..program.compile import CompileError, compile_program
     from ..program.executor import ProgramExecutor
+    from ..program.report import build_report, report_table
     from ..program.validate import ProgramError, validate_file
     from ..record.mcap_recorder import McapRecorder
     from ..sim.backend import check_backend
 
+    # called as a function (`hetskills demo`) without the newer options: their defaults, not typer's OptionInfo
+    jitter = jitter if isinstance(jitter, (int, float)) else 0.0
+    jitter_yaw = jitter_yaw if isinstance(jitter_yaw, (int, float)) else 5.0
     try:
         check_backend(backend)
     except ValueError as exc:
@@ -212,22 +222,26 @@ def exec_program(
     with Progress(*columns, console=console) as bar, McapRecorder(mcap_path, scene=program.scene, num_envs=episodes) as recorder:
         tasks = [bar.add_task(f"{i}: {u.name or u.skill} ({u.skill})", total=1.0) for i, u in enumerate(program.units)]
         executor = ProgramExecutor(plan, episodes=episodes, seed=seed, backend=backend, recorder=recorder,
-                                   max_unit_seconds=max_unit_seconds, progress=lambda i, f: bar.update(tasks[i], completed=f))
+                                   max_unit_seconds=max_unit_seconds, progress=lambda i, f: bar.update(tasks[i], completed=f),
+                                   jitter=jitter, jitter_yaw=jitter_yaw)
         outcomes = executor.run()
-    table = Table(title=f"{program.name}: {episodes} episode(s)")
-    for col in ("unit", "skill", "ended by", "seconds", "success"):
-        table.add_column(col)
-    for i, unit in enumerate(program.units):
-        rows = [o for o in outcomes if o.index == i]
-        ends = sorted({o.ended_by for o in rows})
-        rate = sum(o.success for o in rows) / len(rows)
-        mean_s = sum(o.seconds for o in rows) / len(rows)
-        table.add_row(rows[0].name, unit.skill, ", ".join(ends), f"{mean_s:.2f}", f"{rate:.0%}" if episodes > 1 else ("yes" if rate else "no"))
-    console.print(table)
-    (out / "results.json").write_text(json.dumps([o.__dict__ for o in outcomes], indent=1))
+    report = build_report(program, outcomes, episodes, seed=seed, jitter=jitter, jitter_yaw=executor.jitter_yaw,
+                          layout=executor.layout)
+    for table in report_table(report):
+        if table is not None:
+            console.print(table)
+    (out / "results.json").write_text(json.dumps(report, indent=1))
+    console.print(f"results: {out / 'results.json'}", highlight=False)
     console.print(f"recording: {mcap_path}", highlight=False)
     if video:
-        from ..record.replay import render_recording
+        from ..record.replay import render_grid, render_recording
 
-        path = render_recording(mcap_path, out / "run.mp4", env=0)
+        if episodes == 1:
+            path = render_recording(mcap_path, out / "run.mp4", env=0)
+        else:
+            failures = {}
+            for o in sorted(outcomes, key=lambda o: o.index):
+                if not o.success and o.episode not in failures and o.attempts > 0:
+                    failures[o.episode] = (o.ended_s, f"{o.name}: {o.ended_by}")
+            path = render_grid(mcap_path, out / "run.mp4", failures=failures)
         console.print(f"video: {path}", highlight=False)

@@ -1,6 +1,6 @@
 """Running a compiled program: one simulation, one frozen shared decoder, encoders swapped per unit.
 
-K episodes run side by side (environment e is episode e; episode 0 starts exactly as
+K episodes run side by side (environment e is episode e; without jitter episode 0 starts exactly as
 written, episode e > 0 with hinge angles perturbed by seed + e). One loop runs every skill
 (:class:`~hetskills_runtime.skills.Skill`, looked up by the unit's ``skill``): at a unit's start
 ``skill.begin`` resolves its condition; every control step ``skill.goal`` gives the encoder's
@@ -250,15 +250,15 @@ class ProgramExecutor:
                                                 self.time, self.time, "not run"))
         return outcomes
 
-    def _run_unit(self, index: int, unit, env_ids: Tensor, start=None, keep_start: bool = False) -> tuple[list[str], Tensor, Tensor]:
-        """One unit in episodes ``env_ids``: the one control loop of every skill (``start``: see :meth:`_initialize`;
+    def _run_unit(self, index: int, unit, env_ids: Tensor, restart=None, keep_start: bool = False) -> tuple[list[str], Tensor, Tensor]:
+        """One unit in episodes ``env_ids``: the one control loop of every skill (``restart``: ``start`` of :meth:`_initialize`;
         ``keep_start``: keep the state after the initialization for retries)."""
         skill = skills.get(unit.skill)
         start = time.perf_counter()
         encoder = self.plan.encoders[unit.skill]
         self.swap_seconds.append(time.perf_counter() - start)
         program_time = self.time
-        self._initialize(unit, env_ids, start)
+        self._initialize(unit, env_ids, restart)
         if keep_start:
             self._start_state = self._snapshot(env_ids)
         n = len(env_ids)

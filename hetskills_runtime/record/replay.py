@@ -5,7 +5,8 @@
 weights, the log lines and the ``/humanoid/qpos`` frames of every environment.
 :func:`render_recording` re-renders one environment's qpos frames with
 :class:`~.video.ClipRenderer` (with the recorded scene's objects, when there is one) and
-:func:`~.video.write_mp4`.
+:func:`~.video.write_mp4`; :func:`render_grid` renders several side by side (one labelled tile per
+environment, failed ones tinted red), frame by frame.
 
 A file that was cut off before its summary was written (the process was killed with
 SIGKILL, say; the recorder then leaves ``<path>.partial``) is read up to the last complete
@@ -269,6 +270,87 @@ def render_recording(
             yield renderer.frame(q, dt=1.0 / rate)
             if progress is not None:
                 progress(i + 1, track.num_frames)
+
+    with ClipRenderer(options, model=model) as renderer:
+        return write_mp4(frames(renderer), out_mp4, rate, options.quality)
+
+
+def grid_shape(count: int) -> tuple[int, int]:
+    """(rows, columns) of a near-square grid of ``count`` tiles."""
+    cols = max(1, int(np.ceil(np.sqrt(count))))
+    return int(np.ceil(count / cols)), cols
+
+
+def render_grid(
+    path: str | Path,
+    out_mp4: str | Path,
+    envs: list[int] | None = None,
+    failures: dict[int, tuple[float, str]] | None = None,
+    tile_width: int | None = None,
+    tile_height: int | None = None,
+    fps: float | None = None,
+    scene: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Render several environments of a recording side by side: one tile per environment, a grid MP4.
+
+    Each tile is what :func:`render_recording` shows of that environment (its own tracking camera),
+    labelled with its episode index; ``failures`` {env: (time_s, reason)} tints a tile red and draws
+    a red border from ``time_s`` on, with the reason under the label. Tiles default to 320x240,
+    shrunk so the grid stays within 1280x960. Frames are rendered and encoded one at a time (one
+    renderer, the tiles of a frame composed into one image), so memory does not grow with the run.
+    """
+    from PIL import Image, ImageDraw
+
+    from .video import ClipRenderer, RenderOptions, write_mp4
+
+    rec = read_recording(path)
+    envs = rec.envs if envs is None else list(envs)
+    missing = [e for e in envs if e not in rec.qpos]
+    if not envs or missing:
+        raise KeyError(f"{rec.path}: no /humanoid/qpos frames for env(s) {missing or envs} (envs with frames: {rec.envs})")
+    failures = failures or {}
+    rows, cols = grid_shape(len(envs))
+    tw = tile_width or max(96, min(320, 1280 // cols) // 2 * 2)
+    th = tile_height or max(72, min(240, 960 // rows) // 2 * 2)
+    tracks = [rec.qpos[e] for e in envs]
+    times = max(tracks, key=lambda t: t.num_frames).time
+    rate = float(fps) if fps is not None else tracks[0].fps
+    if not rate > 0:
+        raise ValueError(f"fps must be positive, got {rate}")
+    model, root, objects = _render_model(rec.scene() if scene else None)
+    options = RenderOptions(width=tw, height=th, fps=rate)
+    base = model.qpos0.copy()
+    border = max(2, tw // 80)
+
+    def frames(renderer: ClipRenderer):
+        lookats: list[np.ndarray | None] = [None] * len(envs)  # each tile's own tracking camera
+        canvas = np.zeros((rows * th, cols * tw, 3), np.uint8)
+        for i in range(len(times)):
+            for k, (env, track) in enumerate(zip(envs, tracks)):
+                j = min(i, track.num_frames - 1)
+                q = base.copy()
+                q[root : root + QPOS_SIZE] = track.qpos[j]
+                for name, adr in objects.items():
+                    if name in track.object_qpos:
+                        q[adr : adr + 7] = track.object_qpos[name][j]
+                renderer._lookat = lookats[k]
+                tile = renderer.frame(q, dt=1.0 / rate).astype(np.float32)
+                lookats[k] = renderer._lookat
+                failed = env in failures and times[i] >= failures[env][0] - 1e-9
+                if failed:
+                    tile = 0.6 * tile + 0.4 * np.array([255.0, 40.0, 40.0])
+                    tile[:border], tile[-border:], tile[:, :border], tile[:, -border:] = (255, 0, 0), (255, 0, 0), (255, 0, 0), (255, 0, 0)
+                image = Image.fromarray(tile.clip(0, 255).astype(np.uint8))
+                draw = ImageDraw.Draw(image)
+                label = (f"ep {env}" + (f": {failures[env][1]}" if failed else ""))[: max(4, (tw - 2 * border - 6) // 6)]
+                draw.rectangle((border, border, border + 6 * len(label) + 6, border + 13), fill=(0, 0, 0))
+                draw.text((border + 3, border + 1), label, fill=(255, 255, 255))
+                r, c = divmod(k, cols)
+                canvas[r * th : (r + 1) * th, c * tw : (c + 1) * tw] = np.asarray(image)
+            yield canvas
+            if progress is not None:
+                progress(i + 1, len(times))
 
     with ClipRenderer(options, model=model) as renderer:
         return write_mp4(frames(renderer), out_mp4, rate, options.quality)
