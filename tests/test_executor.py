@@ -129,3 +129,25 @@ def test_losing_the_reference_is_told_apart_from_a_fall(setup, tmp_path):
     out = ProgramExecutor(plan, episodes=1, max_unit_seconds=1.0).run()
     assert out[0].ended_by == "off reference (mean body error > 0.5 m)" and not out[0].success
     assert out[0].seconds == pytest.approx(1 / 30, abs=1e-4)  # the spawn is 2.2 m from the clip: the first step
+
+
+def test_spawn_near_an_object_stands_beyond_its_footprint_facing_it():
+    import math
+    from types import SimpleNamespace
+
+    from hetskills_runtime.program.models import Spawn
+    from hetskills_runtime.sim.scene import Box, Chair, Scene, StrikeTarget
+
+    scene = Scene(objects=[Chair(name="chair", position=(3.0, 0.0, 0.0), seat_height=0.45),
+                           Box(name="box", position=(0.0, 2.0, 0.15), size=(0.4, 0.3, 0.3), yaw=math.pi / 2),
+                           StrikeTarget(name="pole", position=(0.0, 0.0, 0.0), radius=0.2)])
+    executor = SimpleNamespace(program=SimpleNamespace(scene=scene))
+    place = lambda **kw: ProgramExecutor._spawn_placement(executor, Spawn(**kw))  # noqa: E731
+
+    (x, y), heading = place(near="chair")  # toward the origin: -x, 0.4 m beyond the seat's front edge (0.225 m)
+    assert (x, y) == pytest.approx((3.0 - 0.225 - 0.4, 0.0)) and heading == pytest.approx(0.0)  # facing +x, the chair
+    (x, y), heading = place(near="box", distance=0.5)  # toward the origin: -y; turned 90 deg, its 0.4 m side spans y
+    assert (x, y) == pytest.approx((0.0, 2.0 - 0.2 - 0.5), abs=1e-6) and heading == pytest.approx(math.pi / 2)
+    (x, y), heading = place(near="pole", bearing=math.pi / 2, heading=1.0)  # at the origin: the given bearing, heading kept
+    assert (x, y) == pytest.approx((0.0, 0.6), abs=1e-6) and heading == 1.0
+    assert place(position=(1.0, 2.0)) == ((1.0, 2.0), None)

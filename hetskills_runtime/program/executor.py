@@ -134,6 +134,20 @@ class ProgramExecutor:
         ]
 
     # -- initialization -----------------------------------------------------------------
+    def _spawn_placement(self, spawn) -> tuple[tuple[float, float] | None, float | None]:
+        """The spawn's root (x, y) and heading, each None where the pose keeps its own. With ``near``: ``distance``
+        beyond the edge of the object's footprint, in the direction ``bearing`` from it (default: toward the
+        origin, +x for an object at the origin), facing the object unless ``heading`` is given."""
+        heading = None if spawn.heading is None else float(spawn.heading)
+        if spawn.near is None:
+            return (None if spawn.position is None else tuple(spawn.position)), heading
+        obj = self.program.scene.object(spawn.near)
+        ax, ay = obj.anchor_xy()
+        bearing = float(spawn.bearing) if spawn.bearing is not None else (math.atan2(-ay, -ax) if math.hypot(ax, ay) > 1e-6 else 0.0)
+        reach = obj.footprint_reach(bearing) + float(spawn.distance)
+        position = (ax + reach * math.cos(bearing), ay + reach * math.sin(bearing))
+        return position, (bearing + math.pi if heading is None else heading)
+
     def _spawn_state(self, spawn) -> HumanoidState:
         n = self.episodes
         pose = "stand" if spawn is None else spawn.pose
@@ -146,15 +160,16 @@ class ProgramExecutor:
             ref = self.library.state([pose.clip] * n, [pose.time] * n)
             state = HumanoidState(ref.root_pos.clone(), ref.root_rot.clone(), ref.body_vel[:, 0].clone(),
                                   ref.body_angvel[:, 0].clone(), ref.hinge_pos.clone(), ref.hinge_vel.clone())
-        if spawn is not None and (spawn.position is not None or spawn.heading is not None):
+        position, heading = (None, None) if spawn is None else self._spawn_placement(spawn)
+        if position is not None or heading is not None:
             current = R.heading_angle(state.root_rot)
-            yaw = torch.full((n,), float(spawn.heading)) - current if spawn.heading is not None else torch.zeros(n)
+            yaw = torch.full((n,), heading) - current if heading is not None else torch.zeros(n)
             q = _yaw_quat(yaw)
             state.root_rot = R.quat_mul(q, state.root_rot)
             state.root_vel = R.quat_rotate(q, state.root_vel)
             state.root_angvel = R.quat_rotate(q, state.root_angvel)
-            if spawn.position is not None:
-                state.root_pos[:, :2] = torch.tensor(spawn.position, dtype=torch.float32)
+            if position is not None:
+                state.root_pos[:, :2] = torch.tensor(position, dtype=torch.float32)
         if self.jitter > 0:  # the episode's spawn offset: a turn about the root, then a shift
             q = _yaw_quat(self.spawn_yaw)
             state.root_rot = R.quat_mul(q, state.root_rot)

@@ -96,6 +96,25 @@ class SceneObject(BaseModel):
     #: True for free-jointed (movable) objects, which SimModel lists in ``objects``.
     free: ClassVar[bool] = False
 
+    def anchor_xy(self) -> tuple[float, float]:
+        """World (x, y) a spawn ``near`` this object measures from: its position (a path marker: its first point)."""
+        return float(self.position[0]), float(self.position[1])
+
+    def footprint_reach(self, bearing: float) -> float:
+        """Distance (m) from :meth:`anchor_xy` to the edge of the object's floor footprint along the world
+        direction ``bearing`` (rad). Rectangular objects use their extents; the base class has none (0)."""
+        extents = self.footprint_half_extents()
+        if extents is None:
+            return 0.0
+        hx, hy = extents
+        local = bearing - float(getattr(self, "yaw", 0.0))
+        dx, dy = abs(math.cos(local)), abs(math.sin(local))
+        return min(hx / dx if dx > 1e-9 else math.inf, hy / dy if dy > 1e-9 else math.inf)
+
+    def footprint_half_extents(self) -> tuple[float, float] | None:
+        """Half extents (local x, y) of the floor footprint, or None for objects without one."""
+        return None
+
     def mjcf(self) -> str:  # pragma: no cover - abstract
         raise NotImplementedError
 
@@ -133,6 +152,9 @@ class Box(SceneObject):
         """Initial orientation, wxyz."""
         return _yaw_quat(self.yaw)
 
+    def footprint_half_extents(self) -> tuple[float, float]:
+        return self.size[0] / 2.0, self.size[1] / 2.0
+
     def mjcf(self) -> str:
         half = [s / 2.0 for s in self.size]
         return (
@@ -158,6 +180,9 @@ class Platform(SceneObject):
     yaw: Finite = Field(0.0, description="Rotation about +Z (rad).")
     friction: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(1.0, description="Sliding friction coefficient.")
     rgba: RGBA = Field((0.55, 0.42, 0.3, 1.0), description="Colour, red green blue alpha in [0, 1].")
+
+    def footprint_half_extents(self) -> tuple[float, float]:
+        return self.size[0] / 2.0, self.size[1] / 2.0
 
     @property
     def top(self) -> tuple[float, float, float]:
@@ -204,6 +229,9 @@ class Chair(SceneObject):
     )
     friction: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(1.0, description="Sliding friction coefficient.")
     rgba: RGBA = Field((0.42, 0.28, 0.18, 1.0), description="Colour, red green blue alpha in [0, 1].")
+
+    def footprint_half_extents(self) -> tuple[float, float]:
+        return self.seat_size[0] / 2.0, self.seat_size[1] / 2.0
 
     @property
     def seat_top(self) -> tuple[float, float, float]:
@@ -274,6 +302,9 @@ class StrikeTarget(SceneObject):
         """Initial orientation, wxyz."""
         return _yaw_quat(self.yaw)
 
+    def footprint_reach(self, bearing: float) -> float:
+        return float(self.radius)
+
     @staticmethod
     def tilt_angle(quat: Tensor) -> Tensor:
         """Angle (rad, in [0, pi]) between the body's local +Z and world +Z, for wxyz ``quat`` (..., 4).
@@ -311,6 +342,9 @@ class PathMarker(SceneObject):
     radius: Length = Field(0.06, description="Radius of each waypoint disc (m).")
     segments: bool = Field(True, description="Also draw a thin line between consecutive waypoints.")
     rgba: RGBA = Field((0.2, 0.85, 0.35, 0.7), description="Colour, red green blue alpha in [0, 1].")
+
+    def anchor_xy(self) -> tuple[float, float]:
+        return float(self.points[0][0]), float(self.points[0][1])
 
     def _segment_ids(self) -> list[int]:
         if not self.segments:
