@@ -3,12 +3,14 @@ executor for one episode and for K episodes side by side, against the bare envir
 same simulation (same model, same number of environments and control steps, constant PD targets:
 the physics alone) in the same run; and the time of an encoder swap, on the demo program.
 
-    python benchmarks/executor.py [--program programs/demo_tracking.yaml] [--episodes 1 64] [--unit-seconds 3] [--note "..."]
+    python benchmarks/executor.py [--program programs/demo_tracking.yaml] [--episodes 1 64] [--unit-seconds 3] [--repeats 3] [--note "..."]
 
 Targets (issue 36): >= 20 env-seconds per wall second (20x real time) for one episode, >= 200 for 64.
 Uses the shipped skills when present, else freshly initialised ones (speed does not depend on
-the weights; falls end units early, so every unit gets the same fixed duration here). The load
-average at the start and ``--note`` (e.g. another job sharing the CPU) go into the result file.
+the weights; falls end units early, so every unit gets the same fixed duration here). With
+``--repeats R`` every timing is the fastest of R runs (all R are kept in the result file), which
+keeps a busy machine's interruptions out of the number. The load average at the start and
+``--note`` (e.g. another job sharing the CPU) go into the result file.
 Writes benchmarks/results/executor.json.
 """
 
@@ -48,6 +50,7 @@ def main() -> None:
     parser.add_argument("--program", type=Path, default=Path("programs/demo_tracking.yaml"))
     parser.add_argument("--episodes", type=int, nargs="+", default=[1, 64])
     parser.add_argument("--unit-seconds", type=float, default=3.0)
+    parser.add_argument("--repeats", type=int, default=1, help="time every row this many times and keep the fastest")
     parser.add_argument("--torch-threads", type=int, default=None, help="torch.set_num_threads (default: torch's own)")
     parser.add_argument("--note", default="", help="stored with the results, e.g. what else ran on the machine")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "executor.json")
@@ -69,15 +72,18 @@ def main() -> None:
     for k in args.episodes:
         # warm-up (not timed): numba's cached kernels load and torch's first calls happen here
         ProgramExecutor(plan, episodes=k, max_unit_seconds=0.1, end_on_fall=False).run()
-        executor = ProgramExecutor(plan, episodes=k, max_unit_seconds=args.unit_seconds + 1, end_on_fall=False)
-        start = time.perf_counter()
-        executor.run()
-        wall = time.perf_counter() - start
-        sim = executor.time
-        bare = _bare_step_seconds(executor, round(sim / executor.dt))
+        walls, bares = [], []
+        for _ in range(args.repeats):
+            executor = ProgramExecutor(plan, episodes=k, max_unit_seconds=args.unit_seconds + 1, end_on_fall=False)
+            start = time.perf_counter()
+            executor.run()
+            walls.append(time.perf_counter() - start)
+            sim = executor.time
+            bares.append(_bare_step_seconds(executor, round(sim / executor.dt)))
+        wall, bare = min(walls), min(bares)
         row = {"episodes": k, "simulated_s": sim, "wall_s": wall, "real_time_factor": sim / wall, "env_seconds_per_wall_s": k * sim / wall,
                "bare_step_wall_s": bare, "bare_env_seconds_per_wall_s": k * sim / bare, "executor_share_of_bare_speed": bare / wall,
-               "encoder_swap_ms": 1000 * max(executor.swap_seconds)}
+               "encoder_swap_ms": 1000 * max(executor.swap_seconds), "wall_s_all": walls, "bare_step_wall_s_all": bares}
         if k in targets:
             row["target_env_seconds_per_wall_s"] = targets[k]
             row["meets_target"] = row["env_seconds_per_wall_s"] >= targets[k]
@@ -89,7 +95,8 @@ def main() -> None:
     print(f"encoder swap (load a tracking encoder from its checkpoint and put it in place): {swap * 1000:.1f} ms")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     meta = {"machine": f"{platform.machine()} {os.cpu_count()} cores", "torch_threads": torch.get_num_threads(), "program": str(args.program),
-            "unit_seconds": args.unit_seconds, "load_average_at_start": [round(v, 2) for v in load], "note": args.note}
+            "unit_seconds": args.unit_seconds, "repeats": args.repeats, "load_average_at_start": [round(v, 2) for v in load],
+            "note": args.note}
     args.out.write_text(json.dumps({"meta": meta, "rows": rows, "encoder_swap_from_checkpoint_ms": swap * 1000}, indent=1))
     print(f"wrote {args.out}")
 

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import torch
@@ -219,6 +220,10 @@ class ProgramExecutor:
 
     # -- running ------------------------------------------------------------------------
     def run(self) -> list[UnitOutcome]:
+        with _one_torch_thread(self.episodes == 1):
+            return self._run_program()
+
+    def _run_program(self) -> list[UnitOutcome]:
         outcomes: list[UnitOutcome] = []
         alive = torch.ones(self.episodes, dtype=torch.bool)
         for index, unit in enumerate(self.program.units):
@@ -292,9 +297,10 @@ class ProgramExecutor:
         if self.recorder is not None:
             self.recorder.unit_event(index, unit.name or unit.skill, unit.skill, "start", time_s=self.time)
         steps = int(math.ceil(self.max_unit_seconds / self.dt))
+        rows = _Rows(readout, env_ids)  # the rows of the latest readout: the next goal's state and this step's status
         for _ in range(steps):
-            inputs = Observation({**skill.goal(_Rows(readout, env_ids), condition, elapsed), "history": self.prev_action[env_ids]})
-            with torch.no_grad():
+            inputs = Observation({**skill.goal(rows, condition, elapsed), "history": self.prev_action[env_ids]})
+            with torch.inference_mode():
                 latents = encoder(inputs)
                 action = self.plan.decoder(inputs["proprioception"], latents)
             targets = self.prev_action.clone()
@@ -303,28 +309,27 @@ class ProgramExecutor:
             self.prev_action[env_ids] = action
             elapsed += self.dt
             self.time += self.dt
-            status = skill.status(_Rows(readout, env_ids), condition, elapsed)
-            low = readout.body_pos[env_ids, 0, 2] < FALL_HEIGHT
-            fell = status.lost | low | readout.faulted[env_ids]
+            rows = _Rows(readout, env_ids)
+            status = skill.status(rows, condition, elapsed)
+            low = rows.body_pos[:, 0, 2] < FALL_HEIGHT
+            faulted = readout.faulted[env_ids]
+            fell = status.lost | low | faulted
             ctx = StepContext(
-                readout.body_pos[env_ids], {k: readout.object_pos[env_ids, j] for j, k in enumerate(self.object_names)},
-                {k: readout.object_rot[env_ids, j] for j, k in enumerate(self.object_names)}, torch.full((n,), elapsed),
+                rows.body_pos, {k: rows.object_pos[:, j] for j, k in enumerate(self.object_names)},
+                {k: rows.object_rot[:, j] for j, k in enumerate(self.object_names)}, torch.full((n,), elapsed),
                 status.schedule_complete, start_objects, start_rotations,
             )
             done, failed_pred, reasons = evaluator.update(ctx)
             if self.recorder is not None:
                 self.recorder.readout(self.time, readout)
                 self.recorder.latents(self.time, {p: float(z[0].norm()) for p, z in latents.items()})
-            for k in range(n):
-                if ended[k]:
-                    continue
+            newly = ~ended & ((fell & self.end_on_fall) | done)
+            for k in newly.nonzero().flatten().tolist():  # the environments whose unit ends at this step
                 if fell[k] and self.end_on_fall:
-                    reason = _failure(bool(readout.faulted[env_ids[k]]), bool(low[k]), status.lost_reason)
-                    ended[k], success[k], ended_by[k] = True, False, reason
-                elif done[k]:
-                    ended[k], success[k], ended_by[k] = True, not bool(failed_pred[k]), reasons[k]
-                if ended[k]:
-                    seconds[k] = elapsed
+                    ended_by[k], success[k] = _failure(bool(faulted[k]), bool(low[k]), status.lost_reason), False
+                else:
+                    ended_by[k], success[k] = reasons[k], not bool(failed_pred[k])
+                ended[k], seconds[k] = True, elapsed
             if self.progress is not None:
                 self.progress(index, status.progress)
             if ended.all():
@@ -337,6 +342,21 @@ class ProgramExecutor:
                 self.recorder.unit_event(index, unit.name or unit.skill, unit.skill, "end", reason=ended_by[k],
                                          success=bool(success[k]), time_s=self.time, env=int(env_ids[k]))
         return ended_by, success, seconds
+
+
+@contextmanager
+def _one_torch_thread(enabled: bool):
+    """Torch on one thread while the block runs (batch-1 inference: its small matrix products are slower
+    split over threads, several times slower when another process keeps a core busy)."""
+    if not enabled:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def _failure(faulted: bool, low: bool, lost_reason: str) -> str:

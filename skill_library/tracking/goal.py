@@ -24,13 +24,16 @@ def yaw_quat(yaw: Tensor) -> Tensor:
 
 def align_reference(ref: MotionState, yaw: Tensor, shift: Tensor) -> MotionState:
     """Turns a batch of reference states by ``yaw`` (N,) about Z and moves it by ``shift`` (N, 2)."""
-    q = yaw_quat(yaw)
-    qb = q[:, None].expand(ref.body_rot.shape)
-    pos = R.quat_rotate(qb, ref.body_pos)
+    return turn_and_shift(ref, yaw_quat(yaw), shift)
+
+
+def turn_and_shift(ref: MotionState, q: Tensor, shift: Tensor) -> MotionState:
+    """:func:`align_reference` with the turn given as a quaternion ``q`` (N, 4) (``yaw_quat(yaw)``)."""
+    n = q.shape[0]
+    vectors = torch.cat([ref.body_pos, ref.body_vel, ref.body_angvel])  # (3N, 24, 3): one rotation turns all three
+    pos, vel, ang = R.quat_rotate(q.repeat(3, 1)[:, None].expand(vectors.shape[:-1] + (4,)), vectors).split(n)
     pos[..., :2] += shift[:, None]
-    rot = R.quat_mul(qb, ref.body_rot)
-    vel = R.quat_rotate(qb, ref.body_vel)
-    ang = R.quat_rotate(qb, ref.body_angvel)
+    rot = R.quat_mul(q[:, None].expand(ref.body_rot.shape), ref.body_rot)
     local = ref.local_rot.clone()
     local[:, 0] = rot[:, 0]
     return MotionState(pos[:, 0], rot[:, 0], pos, rot, vel, ang, local, ref.hinge_pos, ref.hinge_vel, ref.contacts, ref.contacts_smooth)

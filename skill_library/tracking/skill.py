@@ -9,7 +9,7 @@ against the reference above the paper's 0.5 m).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import torch
 from torch import Tensor, nn
@@ -22,7 +22,7 @@ from hetskills_runtime.program.transition import Transition
 from hetskills_runtime.skills import Skill, UnitContext, UnitStatus
 
 from .encoder import TrackingEncoder, TrackingEncoderConfig
-from .goal import align_reference, tracking_goal, yaw_quat
+from .goal import align_reference, tracking_goal, turn_and_shift, yaw_quat
 
 
 @dataclass
@@ -42,12 +42,55 @@ class ClipSchedule:
     aimed_at: MotionState | None = field(default=None, repr=False)  # the reference of the step goal() prepared
     aimed_clip_time: float = 0.0
 
+    def __post_init__(self) -> None:
+        # The turn and the move of the clip, once per unit, for the K future frames' rows (k-major: row (k - 1) * n + e).
+        n = len(self.yaw)
+        self._turn = yaw_quat(self.yaw).repeat(self.future_frames, 1)
+        self._shift = self.shift.repeat(self.future_frames, 1)
+        self._clips = torch.full((n * self.future_frames,), self.clip, dtype=torch.long)
+        frames_per_step = self.speed * self.dt * float(self.library.fps[self.clip])
+        self._whole_frames_apart = frames_per_step >= 1.0 - 1e-9 and abs(frames_per_step - round(frames_per_step)) < 1e-9
+
     def reference(self, t: float, k: int) -> MotionState:
         """The aligned (and blended) reference k control steps after unit time ``t``."""
         n = len(self.yaw)
-        clip_t = self.start + t * self.speed
-        ref = align_reference(self.library.state([self.clip] * n, [min(clip_t + k * self.dt * self.speed, self.end)] * n), self.yaw, self.shift)
+        ref = turn_and_shift(self.library.state([self.clip] * n, [self._clip_time(t, k)] * n), self._turn[:n], self._shift[:n])
         return self.transition.apply(ref, t + k * self.dt) if self.transition is not None else ref
+
+    def references(self, t: float) -> list[MotionState]:
+        """``[reference(t, k) for k = 1..K]``; one library query and one alignment for all K frames where
+        :meth:`_one_query_per_step` allows, else one query per frame."""
+        n, frames = len(self.yaw), self.future_frames
+        if self._one_query_per_step(t):
+            times = torch.tensor([self._clip_time(t, k) for k in range(1, frames + 1)], dtype=torch.float64).repeat_interleave(n)
+            refs = _row_blocks(turn_and_shift(self.library.state(self._clips, times), self._turn, self._shift), n)
+        else:
+            refs = [turn_and_shift(self.library.state([self.clip] * n, [self._clip_time(t, k)] * n), self._turn[:n], self._shift[:n])
+                    for k in range(1, frames + 1)]
+        if self.transition is not None:
+            refs = [self.transition.apply(ref, t + k * self.dt) for k, ref in enumerate(refs, 1)]
+        return refs
+
+    def _one_query_per_step(self, t: float) -> bool:
+        """Whether one library query of the K frames gives each frame's own query: a query returns
+        stored frames only when all its times lie on one, else interpolates them all
+        (:meth:`MotionLibrary.state`), so the K times must lie on stored frames alike: whole frames
+        apart, none of them held at the unit's end unless all are."""
+        if not self._whole_frames_apart:
+            return False
+        last = self.start + t * self.speed + self.future_frames * self.dt * self.speed
+        first = self.start + t * self.speed + self.dt * self.speed
+        return last <= self.end or first >= self.end
+
+    def _clip_time(self, t: float, k: int) -> float:
+        """Clip time k control steps after unit time ``t`` (clamped to the unit's end)."""
+        return min(self.start + t * self.speed + k * self.dt * self.speed, self.end)
+
+
+def _row_blocks(state: MotionState, n: int) -> list[MotionState]:
+    """``state`` cut into blocks of ``n`` rows (views)."""
+    names = [f.name for f in fields(state)]
+    return [MotionState(**{name: getattr(state, name)[b : b + n] for name in names}) for b in range(0, state.body_pos.shape[0], n)]
 
 
 class TrackingSkill(Skill):
@@ -82,7 +125,7 @@ class TrackingSkill(Skill):
         return schedule
 
     def goal(self, state, condition: ClipSchedule, t: float) -> dict[str, Tensor]:
-        refs = [condition.reference(t, k) for k in range(1, condition.future_frames + 1)]
+        refs = condition.references(t)
         condition.aimed_at, condition.aimed_clip_time = refs[0], condition.start + t * condition.speed + condition.dt * condition.speed
         return tracking_goal(state, refs)
 
