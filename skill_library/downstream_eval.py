@@ -8,7 +8,9 @@ counts whatever its length. Per episode: success by the task's rule (:data:`RULE
 and why it ended (``success``, ``fall``, ``lost``: the task's other terminations, off the path or the box dropped,
 ``fault``: a simulation fault, ``timeout``: the env's time limit, ``missed``: the task's own end without success).
 The gate weights ``alpha`` (parts x M prompts) of every step of episode 0 are recorded (:func:`draw_gate_heatmap`
-draws them as the paper's fig. MoE_weight).
+draws them as the paper's fig. MoE_weight). With ``video=N`` the first ``N`` episodes are recorded step by step (the
+humanoid's qpos, the free objects' and the mocap platforms' poses, the path of a task with one) until each ends, and
+:func:`render_episode_video` draws them after the loop as a grid MP4 (:func:`~hetskills_runtime.record.replay.render_tracks`).
 
 Success rules (each judged from the readout and the task's state before the env's auto-reset):
 
@@ -25,10 +27,12 @@ Success rules (each judged from the readout and the task's state before the env'
 from __future__ import annotations
 
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -45,7 +49,8 @@ from skill_library.pick_place.task_put_down import PutDownTaskConfig, make_put_d
 from skill_library.strike.task import StrikeTaskConfig, make_strike_env
 
 __all__ = ["SKILLS", "RULES", "SuccessRule", "DownstreamEval", "EpisodeResult", "load_downstream_policy", "make_eval_env",
-           "evaluate_downstream", "episode_success", "failure_reason", "draw_gate_heatmap", "PATH_FOLLOW_MEAN_DISTANCE"]
+           "evaluate_downstream", "episode_success", "failure_reason", "draw_gate_heatmap", "PATH_FOLLOW_MEAN_DISTANCE",
+           "EpisodeRecorder", "render_episode_video"]
 
 PATH_FOLLOW_MEAN_DISTANCE = 0.5  # m, the episode's mean root-target distance for a followed path
 REASONS = ("success", "fall", "lost", "fault", "timeout", "missed")
@@ -180,6 +185,7 @@ class DownstreamEval:
     wall_time_s: float
     gates: dict = field(default_factory=dict)  # parts, prompts, weights {part: [[alpha_m] per step]} of episode 0
     extra: dict = field(default_factory=dict)
+    recorded: EpisodeRecorder | None = None  # the first episodes' poses, with evaluate_downstream(..., video=N)
 
     @property
     def success_rate(self) -> float:
@@ -204,13 +210,69 @@ class DownstreamEval:
                 "gates": self.gates}
 
 
+class EpisodeRecorder:
+    """Per-step poses of episodes ``0 .. count - 1`` (bounded: only those, each only until it ends) for the video.
+
+    Each frame: the humanoid's MuJoCo qpos (pelvis position and wxyz rotation, 69 hinges), every free object's
+    position and rotation, every mocap body's pose (the pick-and-place platforms: ``env.sim.set_mocap`` is watched,
+    as the backends cannot be read back) and, once per episode, the task's path (``task.points``, path_follow and
+    carry_to). The first frame is the episode's start, then one per control step."""
+
+    def __init__(self, env, count: int):
+        mj = env.model.mj
+        self.env, self.count, self.scene = env, count, env.model.scene
+        self.objects = list(env.model.objects)
+        bodies = [b for b in range(mj.nbody) if mj.body_mocapid[b] >= 0]
+        self.mocap_names = [mj.body(b).name for b in bodies]
+        start = np.concatenate([mj.body_pos[bodies], mj.body_quat[bodies]], -1) if bodies else np.zeros((0, 7))
+        self.mocap = np.repeat(start[None], env.num_envs, 0)  # (N, B, 7) the mocap poses now
+        self.frames: dict[int, list[tuple]] = {}  # episode -> [(qpos, object poses, mocap poses)]
+        self.paths: dict[int, np.ndarray] = {}
+        self._set_mocap = env.sim.set_mocap
+
+    def __enter__(self) -> "EpisodeRecorder":
+        def set_mocap(body, pos, rot):
+            self._set_mocap(body, pos, rot)
+            if body in self.mocap_names:
+                k = self.mocap_names.index(body)
+                self.mocap[:, k, :3], self.mocap[:, k, 3:] = pos.detach().double().cpu().numpy(), rot.detach().double().cpu().numpy()
+
+        self.env.sim.set_mocap = set_mocap
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.env.sim.set_mocap = self._set_mocap
+
+    def capture(self, readout, slots: list[int], episodes: list[int]) -> None:
+        """Record one frame of environment ``slots[k]`` (running episode ``episodes[k]``) from ``readout``."""
+        points = getattr(self.env.task, "points", None)
+        for i, e in zip(slots, episodes):
+            qpos = torch.cat([readout.body_pos[i, 0], readout.body_rot[i, 0], readout.hinge_pos[i]]).double().cpu().numpy()
+            objects = torch.cat([readout.object_pos[i], readout.object_rot[i]], -1).double().cpu().numpy()
+            self.frames.setdefault(e, []).append((qpos, objects, self.mocap[i].copy()))
+            if e not in self.paths and torch.is_tensor(points):
+                self.paths[e] = points[i].double().cpu().numpy().copy()
+
+    def tracks(self, dt: float) -> list:
+        """One :class:`~hetskills_runtime.record.replay.QposTrack` per recorded episode, in episode order."""
+        from hetskills_runtime.record.replay import QposTrack
+
+        out = []
+        for e in sorted(self.frames):
+            qpos, objects, mocap = (np.stack(a) for a in zip(*self.frames[e]))
+            out.append(QposTrack(e, np.arange(len(qpos)) * dt, qpos, {n: objects[:, k] for k, n in enumerate(self.objects)},
+                                 {n: mocap[:, k] for k, n in enumerate(self.mocap_names)}))
+        return out
+
+
 @torch.no_grad()
 def evaluate_downstream(policy: LanguageGuidedPolicy, env, skill: str, episodes: int, labels: dict[str, list[str]] | None = None,
-                        options: dict | None = None, progress=None) -> DownstreamEval:
+                        options: dict | None = None, progress=None, video: int = 0) -> DownstreamEval:
     """Run ``episodes`` episodes of ``env`` (the skill's task env) with the deterministic ``policy`` (see the module doc).
 
     ``options`` (the task's reset options, e.g. strike's ``target_pos``) set every episode's start; by default the task draws them.
-    ``labels``: {part: its prompts} for the gate rows. Results are in episode order."""
+    ``labels``: {part: its prompts} for the gate rows. Results are in episode order. ``video``: record episodes
+    ``0 .. video - 1`` (:class:`EpisodeRecorder`, in ``DownstreamEval.recorded``) for :func:`render_episode_video`."""
     if episodes < 1:
         raise ValueError("episodes must be at least 1")
     begin, rule, task, n = time.perf_counter(), RULES[skill], env.task, env.num_envs
@@ -218,11 +280,19 @@ def evaluate_downstream(policy: LanguageGuidedPolicy, env, skill: str, episodes:
     done_count = torch.zeros(n, dtype=torch.long)
     step_info: dict[str, Tensor] = {}
     original = task.evaluate
+    recorder = EpisodeRecorder(env, min(video, episodes)) if video > 0 else None
+
+    def recorded() -> tuple[list[int], list[int]]:  # (slots, episodes) of the running episodes that are recorded
+        running = torch.arange(n) + n * done_count
+        slots = (running < recorder.count).nonzero().flatten().tolist()
+        return slots, [int(running[i]) for i in slots]
 
     def evaluate(r, actions, prev_action):  # sees the readout and the task's state before the env restarts an episode
         step = original(r, actions, prev_action)
         step_info["met"] = rule.met(task, r, step).bool()
         step_info["task_truncated"] = step.truncated.clone()
+        if recorder is not None:
+            recorder.capture(r, *recorded())
         return step
 
     task.evaluate = evaluate
@@ -232,9 +302,13 @@ def evaluate_downstream(policy: LanguageGuidedPolicy, env, skill: str, episodes:
     weights: dict[str, list[list[float]]] = {p: [] for p in parts}
     results: list[EpisodeResult] = []
     try:
-        with evaluating(policy, env):
+        with evaluating(policy, env), recorder or nullcontext():
             obs = env.reset(None, options)
             while bool((done_count < quota).any()):
+                if recorder is not None:  # the start of each recorded episode (after any reset with the options)
+                    starting = [(i, e) for i, e in zip(*recorded()) if e not in recorder.frames]
+                    if starting:
+                        recorder.capture(env.readout, *map(list, zip(*starting)))
                 z, alpha = policy.latents(obs)
                 if done_count[0] == 0:
                     for p in parts:
@@ -269,7 +343,36 @@ def evaluate_downstream(policy: LanguageGuidedPolicy, env, skill: str, episodes:
              "dt": env.dt, "weights": weights}
     results.sort(key=lambda e: e.index)
     return DownstreamEval(skill, rule.text, results, env.dt, round(time.perf_counter() - begin, 2), gates,
-                          {"num_envs": n, "max_episode_seconds": env.cfg.max_episode_seconds})
+                          {"num_envs": n, "max_episode_seconds": env.cfg.max_episode_seconds}, recorder)
+
+
+# -- the video -------------------------------------------------------------------------------------------------------------
+PATH_RGBA = (0.2, 0.85, 0.35, 0.8)  # the path's waypoint spheres and segments, as the programs' PathMarker
+
+
+def render_episode_video(result: DownstreamEval, path: str | Path, progress=None) -> dict:
+    """The recorded episodes (``evaluate_downstream(..., video=N)``) as a grid MP4 at ``path``, one tile each.
+
+    Each tile is labelled ``ep <index>``; on its last frame the label adds ``success`` or the failure reason, and
+    a failed episode's tile turns red with a red border. The task's scene objects are drawn where the episode had
+    them (the strike target, the box, the mocap platforms); a task with a path (path_follow, carry_to) draws its
+    waypoints as green spheres joined by capsules. Returns {"episodes", "frames", "fps"}."""
+    from hetskills_runtime.record.replay import render_tracks
+    from hetskills_runtime.record.video import SkeletonOverlay
+
+    rec = result.recorded
+    if rec is None or not rec.frames:
+        raise ValueError("no episodes were recorded (evaluate_downstream(..., video=N))")
+    tracks = rec.tracks(result.dt)
+    by_index = {e.index: e for e in result.episodes}
+    failures, notes = {}, {}
+    for track in tracks:
+        episode = by_index[track.env]
+        (notes if episode.success else failures)[track.env] = (float(track.time[-1]), episode.reason)
+    overlays = {e: SkeletonOverlay(np.concatenate([p, np.full((len(p), 1), 0.03)], 1), np.arange(len(p)) - 1, PATH_RGBA, 0.05)
+                for e, p in rec.paths.items() if e in by_index}
+    render_tracks(tracks, path, rec.scene, failures, notes, overlays, fps=1.0 / result.dt, progress=progress)
+    return {"episodes": len(tracks), "frames": max(t.num_frames for t in tracks), "fps": 1.0 / result.dt}
 
 
 # -- the gate heatmap (PIL) -----------------------------------------------------------------------------------------------

@@ -91,6 +91,60 @@ def test_the_command_reports_on_an_untrained_strike_checkpoint_and_draws_the_gat
         assert pixel == D.colour(gates["weights"][p][t][m])
 
 
+def test_the_command_renders_the_first_episodes_as_a_grid_video(skills, tmp_path):
+    import imageio.v2 as imageio
+
+    from hetskills_runtime.cli import app
+    from hetskills_runtime.record.replay import grid_shape
+
+    out, mp4 = tmp_path / "strike.json", tmp_path / "strike.mp4"
+    res = CliRunner().invoke(app, ["eval", "downstream", "--skill", "strike", "--episodes", "3", "--num-envs", "2", "--max-seconds", "0.3",
+                                   "--skills", str(skills), "--json", str(out), "--video", str(mp4), "--video-episodes", "2"])
+    assert res.exit_code == 0, res.output
+    assert f"wrote {mp4} (2 episodes" in res.output.replace("\n", "")
+    lengths = [e["length"] for e in json.loads(out.read_text())["episode_results"][:2]]
+    reader = imageio.get_reader(mp4, format="FFMPEG")
+    try:
+        frames = [f for f in reader]
+    finally:
+        reader.close()
+    rows, cols = grid_shape(2)
+    assert len(frames) == max(lengths) + 1  # the start, then one frame per control step of the longest episode
+    assert frames[0].shape == (rows * 240, cols * 320, 3)
+    # the recorder: bounded to the first 2 episodes, the target's pose per frame; the start of each tile differs in the
+    # target's place (drawn per episode)
+    policy, manifest = D.load_downstream_policy("strike", skills)
+    env = D.make_eval_env("strike", manifest, 2, 0, 0.3)
+    result = D.evaluate_downstream(policy, env, "strike", 3, video=2)
+    tracks = result.recorded.tracks(result.dt)
+    assert [t.env for t in tracks] == [0, 1] and [t.num_frames for t in tracks] == [e.length + 1 for e in result.episodes[:2]]
+    target = tracks[0].object_qpos["strike_target"]
+    assert target.shape == (tracks[0].num_frames, 7)
+    assert not torch.allclose(torch.from_numpy(target[0, :2]), torch.from_numpy(tracks[1].object_qpos["strike_target"][0, :2]))
+    assert (abs(tracks[0].qpos[0, :2]) < 1e-4).all()  # the humanoid starts at the origin
+    with pytest.raises(KeyError):
+        result.recorded.frames[2]
+
+
+def test_the_video_draws_the_mocap_platforms_and_the_path(skills, tmp_path):
+    import imageio.v2 as imageio
+
+    policy, manifest = D.load_downstream_policy("carry_to", skills)
+    env = D.make_eval_env("carry_to", manifest, 2, 0, 0.2)
+    result = D.evaluate_downstream(policy, env, "carry_to", 2, video=2)
+    rec = result.recorded
+    assert rec.mocap_names and set(rec.paths) == {0, 1}
+    track = rec.tracks(result.dt)[0]
+    name = rec.mocap_names[0]
+    assert track.mocap_pose[name].shape == (track.num_frames, 7) and track.mocap_pose[name][0, 2] > -10  # placed, not the far default
+    shown = D.render_episode_video(result, tmp_path / "carry.mp4")
+    reader = imageio.get_reader(tmp_path / "carry.mp4", format="FFMPEG")
+    try:
+        assert sum(1 for _ in reader) == shown["frames"] == max(e.length for e in result.episodes) + 1
+    finally:
+        reader.close()
+
+
 def _lying_target(n):
     axis = torch.tensor([1.0, 0.0, 0.0]).expand(n, 3)
     return {"target_pos": torch.tensor([[1.0, 0.0, 0.15]]).expand(n, 3).clone(),

@@ -35,9 +35,12 @@ def eval_downstream(
     skills: Optional[Path] = typer.Option(None, "--skills", help="skill folder with shared_decoder + the skill (default: the registry's)"),
     json_out: Optional[Path] = typer.Option(None, "--json", help="write the report, every episode and the gate weights as JSON here"),
     gates_out: Optional[Path] = typer.Option(None, "--gates", help="draw episode 0's gate weights as a heatmap PNG here"),
+    video: Optional[Path] = typer.Option(None, "--video", help="render the first --video-episodes episodes as a grid MP4 here"),
+    video_episodes: int = typer.Option(4, "--video-episodes", min=1, help="episodes in the --video grid (the first ones)"),
 ) -> None:
     """Run the skill's training task with the deterministic policy (the mean latent): success rate by the task's rule,
-    mean episode reward and length, why episodes ended (fall, lost, timeout, ...), wall time; episode 0's gate weights."""
+    mean episode reward and length, why episodes ended (fall, lost, timeout, ...), wall time; episode 0's gate weights;
+    with --video the first episodes as a grid MP4 (one labelled tile each, failures red, the task's objects drawn)."""
     import json
 
     import torch
@@ -47,6 +50,8 @@ def eval_downstream(
 
     if skill not in DOWNSTREAM_SKILLS:
         fail(f"--skill must be one of {', '.join(DOWNSTREAM_SKILLS)}, got '{skill}'")
+    if video is not None and video.suffix.lower() != ".mp4":
+        fail(f"--video must name an .mp4 file, got '{video}'")
     try:
         evaluation = downstream_evaluation(skill)
         policy, manifest = evaluation.load_downstream_policy(skill, skills)
@@ -58,7 +63,7 @@ def eval_downstream(
     torch.manual_seed(seed)
     labels = evaluation.prompt_labels(list(policy.part_names), manifest)
     console.print(f"{skill}: {episodes} episodes, {env.num_envs} in parallel, deterministic policy", highlight=False)
-    result = evaluation.evaluate_downstream(policy, env, skill, episodes, labels)
+    result = evaluation.evaluate_downstream(policy, env, skill, episodes, labels, video=video_episodes if video is not None else 0)
     result.extra["seed"] = seed
     table = Table(title=f"{skill} (iterations trained: {(manifest.get('training') or {}).get('iterations', '?')})")
     table.add_column("figure")
@@ -69,6 +74,9 @@ def eval_downstream(
     if gates_out is not None:
         size = evaluation.draw_gate_heatmap(result.gates, gates_out, f"{skill}: gate weights per part and prompt, episode 0")
         console.print(f"wrote {gates_out} ({size[0]} x {size[1]})", highlight=False)
+    if video is not None:
+        shown = evaluation.render_episode_video(result, video)
+        console.print(f"wrote {video} ({shown['episodes']} episodes, {shown['frames']} frames at {shown['fps']:g} fps)", highlight=False)
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(result.to_dict(), indent=1))

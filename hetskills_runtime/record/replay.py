@@ -6,7 +6,8 @@ weights, the log lines and the ``/humanoid/qpos`` frames of every environment.
 :func:`render_recording` re-renders one environment's qpos frames with
 :class:`~.video.ClipRenderer` (with the recorded scene's objects, when there is one) and
 :func:`~.video.write_mp4`; :func:`render_grid` renders several side by side (one labelled tile per
-environment, failed ones tinted red), frame by frame.
+environment, failed ones tinted red), frame by frame; :func:`render_tracks` does the same for tracks
+in memory (an evaluation's episodes, say), mocap bodies and path markers included.
 
 A file that was cut off before its summary was written (the process was killed with
 SIGKILL, say; the recorder then leaves ``<path>.partial``) is read up to the last complete
@@ -49,6 +50,7 @@ class QposTrack:
     time: np.ndarray  # (T,) seconds
     qpos: np.ndarray  # (T, 76)
     object_qpos: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (T, 7)
+    mocap_pose: dict[str, np.ndarray] = field(default_factory=dict)  # mocap body name -> (T, 7) position, wxyz quaternion
 
     @property
     def num_frames(self) -> int:
@@ -213,8 +215,9 @@ def _track(env: int, rows: list[dict]) -> QposTrack:
     return QposTrack(env, np.array([r["time"] for r in rows], dtype=np.float64), qpos, objects)
 
 
-def _render_model(scene: "Scene | None"):
-    """The humanoid (with ``scene``'s objects) and the qpos addresses of its root and free objects."""
+def _render_model(scene: "Scene | Any | None"):
+    """The humanoid (with the objects of ``scene``, anything with ``mjcf_worldbody()``) and the qpos addresses of
+    its root and free objects."""
     import mujoco
 
     from ..character.mjcf import HumanoidSpec, humanoid_mjcf
@@ -222,10 +225,11 @@ def _render_model(scene: "Scene | None"):
     spec = HumanoidSpec(extra_worldbody=scene.mjcf_worldbody() if scene is not None else [])
     model = mujoco.MjModel.from_xml_string(humanoid_mjcf(spec=spec))
     root = int(model.joint("root").qposadr[0])
-    objects = {}
-    if scene is not None:
-        for name in scene.free_objects:
-            objects[name] = int(model.joint(f"{name}_joint").qposadr[0])
+    objects = {}  # the free objects: a free joint "<name>_joint" besides the root's
+    for j in range(model.njnt):
+        name = model.joint(j).name
+        if j != model.joint("root").id and model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE and name.endswith("_joint"):
+            objects[name[: -len("_joint")]] = int(model.jnt_qposadr[j])
     return model, root, objects
 
 
@@ -300,25 +304,53 @@ def render_grid(
     shrunk so the grid stays within 1280x960. Frames are rendered and encoded one at a time (one
     renderer, the tiles of a frame composed into one image), so memory does not grow with the run.
     """
-    from PIL import Image, ImageDraw
-
-    from .video import ClipRenderer, RenderOptions, write_mp4
-
     rec = read_recording(path)
     envs = rec.envs if envs is None else list(envs)
     missing = [e for e in envs if e not in rec.qpos]
     if not envs or missing:
         raise KeyError(f"{rec.path}: no /humanoid/qpos frames for env(s) {missing or envs} (envs with frames: {rec.envs})")
-    failures = failures or {}
+    return render_tracks([rec.qpos[e] for e in envs], out_mp4, rec.scene() if scene else None, failures,
+                         tile_width=tile_width, tile_height=tile_height, fps=fps, progress=progress)
+
+
+def render_tracks(
+    tracks: list[QposTrack],
+    out_mp4: str | Path,
+    scene=None,
+    failures: dict[int, tuple[float, str]] | None = None,
+    notes: dict[int, tuple[float, str]] | None = None,
+    overlays: dict[int, Any] | None = None,
+    tile_width: int | None = None,
+    tile_height: int | None = None,
+    fps: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """:func:`render_grid`'s renderer on tracks in memory: one tile per track, labelled ``ep <track.env>``.
+
+    ``scene`` (a :class:`~..sim.scene.Scene` or anything with ``mjcf_worldbody()``) adds its objects: the free ones
+    where each track's ``object_qpos`` puts them, the mocap bodies where its ``mocap_pose`` does.
+    ``failures`` as :func:`render_grid`'s; ``notes`` {env: (time_s, text)} adds ``text`` to the label from
+    ``time_s`` on without the tint; ``overlays`` {env: :class:`~.video.SkeletonOverlay`} draws a static
+    marker in that tile (a path, say). The grid has as many frames as the longest track; a shorter one
+    holds its last frame.
+    """
+    from PIL import Image, ImageDraw
+
+    from .video import ClipRenderer, RenderOptions, write_mp4
+
+    if not tracks:
+        raise ValueError("no tracks to render")
+    failures, notes, overlays = failures or {}, notes or {}, overlays or {}
+    envs = [t.env for t in tracks]
     rows, cols = grid_shape(len(envs))
     tw = tile_width or max(96, min(320, 1280 // cols) // 2 * 2)
     th = tile_height or max(72, min(240, 960 // rows) // 2 * 2)
-    tracks = [rec.qpos[e] for e in envs]
     times = max(tracks, key=lambda t: t.num_frames).time
     rate = float(fps) if fps is not None else tracks[0].fps
     if not rate > 0:
         raise ValueError(f"fps must be positive, got {rate}")
-    model, root, objects = _render_model(rec.scene() if scene else None)
+    model, root, objects = _render_model(scene)
+    mocap = {int(model.body(i).mocapid[0]): model.body(i).name for i in range(model.nbody) if model.body(i).mocapid[0] >= 0}
     options = RenderOptions(width=tw, height=th, fps=rate)
     base = model.qpos0.copy()
     border = max(2, tw // 80)
@@ -334,16 +366,21 @@ def render_grid(
                 for name, adr in objects.items():
                     if name in track.object_qpos:
                         q[adr : adr + 7] = track.object_qpos[name][j]
+                for m, name in mocap.items():
+                    if name in track.mocap_pose:
+                        renderer.data.mocap_pos[m], renderer.data.mocap_quat[m] = track.mocap_pose[name][j, :3], track.mocap_pose[name][j, 3:]
                 renderer._lookat = lookats[k]
-                tile = renderer.frame(q, dt=1.0 / rate).astype(np.float32)
+                tile = renderer.frame(q, overlays=[overlays[env]] if env in overlays else (), dt=1.0 / rate).astype(np.float32)
                 lookats[k] = renderer._lookat
                 failed = env in failures and times[i] >= failures[env][0] - 1e-9
+                noted = env in notes and times[i] >= notes[env][0] - 1e-9
                 if failed:
                     tile = 0.6 * tile + 0.4 * np.array([255.0, 40.0, 40.0])
                     tile[:border], tile[-border:], tile[:, :border], tile[:, -border:] = (255, 0, 0), (255, 0, 0), (255, 0, 0), (255, 0, 0)
                 image = Image.fromarray(tile.clip(0, 255).astype(np.uint8))
                 draw = ImageDraw.Draw(image)
-                label = (f"ep {env}" + (f": {failures[env][1]}" if failed else ""))[: max(4, (tw - 2 * border - 6) // 6)]
+                label = f"ep {env}" + (f": {failures[env][1]}" if failed else "") + (f": {notes[env][1]}" if noted else "")
+                label = label[: max(4, (tw - 2 * border - 6) // 6)]
                 draw.rectangle((border, border, border + 6 * len(label) + 6, border + 13), fill=(0, 0, 0))
                 draw.text((border + 3, border + 1), label, fill=(255, 255, 255))
                 r, c = divmod(k, cols)
