@@ -12,6 +12,8 @@ from __future__ import annotations
 import json
 import sys
 
+from skill_library.evaluation import weighted_mean
+
 STARTER = {"bandai-namco-1", "bandai-namco-2-subset", "deepmimic", "cmu-sample"}
 
 
@@ -27,8 +29,7 @@ def rows(clips: list[dict]) -> dict[str, str]:
     out = {}
     for name, group in groups.items():
         ok = [c for c in group if c["success"]]
-        frames = sum(c["frames"] for c in ok)
-        mm = sum(c["mpjpe_mm"] * c["frames"] for c in ok) / frames if ok else float("nan")  # per frame, as the eval's own
+        mm = weighted_mean([c["mpjpe_mm"] for c in ok], [c["frames"] for c in ok])  # per frame, as the eval's own
         text = f"{len(ok)}/{len(group)}, {mm:.1f} mm"
         if name == "samp sit":
             seated = [c for c in group if c.get("seated_frames")]
