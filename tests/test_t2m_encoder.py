@@ -270,3 +270,18 @@ def test_the_shortcut_last_layer_gives_the_full_transformers_state_token():
     tokens = torch.cat([part.state_proj(state)[:, None], part.text_proj(text)[:, None], part.history_proj(history)], 1) + part.position
     full = part.head(part.out_norm(part.transformer(tokens)[:, 0]))
     torch.testing.assert_close(part(state, text, history), full, atol=1e-5, rtol=1e-5)
+
+
+def test_the_residual_ablation_reads_the_training_mean_future_when_a_rollout_has_none():
+    enc = _encoder(**SMALL, residual_future=True)
+    cfg = enc.config
+    obs = _obs(4, cfg)
+    future = torch.randn(64, cfg.future_dim) * 3 + 1
+    enc.update_normalizers({**_obs(64, cfg, seed=1), "privileged": future})
+    with torch.no_grad():
+        without = enc(obs)  # a text-to-motion rollout: no reference future
+        at_mean = enc(_with(obs, "privileged", enc.future_norm.mean.expand(4, -1)))
+        moved = enc(_with(obs, "privileged", future[:4]))
+    for p in enc.part_names:
+        torch.testing.assert_close(without[p], at_mean[p])
+    assert not torch.allclose(without["arm"], moved["arm"])

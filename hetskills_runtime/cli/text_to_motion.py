@@ -28,6 +28,7 @@ def eval_t2m(
     skills: Optional[Path] = SkillsOption,
     library: Optional[Path] = LibraryOption,
     json_out: Optional[Path] = typer.Option(None, "--json", help="write every clip's result as JSON here"),
+    give_future: bool = typer.Option(False, "--give-future", help="hand the policy the reference future (the 'w/ residual' ablation's diagnostic; a text-to-motion rollout has none)"),
 ) -> None:
     """Generate every captioned clip of a split (2-9 s) from its first caption, from the clip's first frame and
     from a neutral standing pose: success at 0.3 m and 0.5 m mean body error against the aligned clip."""
@@ -44,7 +45,7 @@ def eval_t2m(
     except (CheckpointError, FileNotFoundError, ValueError) as exc:
         fail(str(exc).splitlines()[0])
     console.print(f"generating {len(lib)} {split} clips from their captions (first frame and neutral starts)", highlight=False)
-    result = evaluation.evaluate_t2m(policy, lib, captions, sim=policy.sim_config)
+    result = evaluation.evaluate_t2m(policy, lib, captions, sim=policy.sim_config, give_future=give_future)
     console.print(evaluation.success_table(result, f"text-to-motion, {split} split ({len(lib)} clips)"))
     retrieval = {}
     try:

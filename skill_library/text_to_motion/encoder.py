@@ -21,7 +21,9 @@ added. The state token's output goes through a LayerNorm and a linear head to ``
 
 ``residual_future`` (the paper's "w/ residual" ablation, off by default) adds to each part's latent
 an MLP of the reference future (the ``privileged`` group: the K tracking goal frames), the
-shortcut that MID removes; the paper reports it collapses to 0% success.
+shortcut that MID removes; the paper reports it collapses to 0% success. Training gives it the
+future; a text-to-motion rollout has none, and then the branch reads the training mean (a zero
+normalised input), which is what :func:`~.eval.evaluate_t2m` does unless told otherwise.
 
 Input normalisation is two :class:`~hetskills_runtime.normalizer.RunningNorm`: ``state_norm``
 over ``[s_t, a_{t-1}]`` and ``history_norm`` shared by the history frames; both update only
@@ -92,7 +94,7 @@ def observation_sizes(config: TextToMotionEncoderConfig | None = None) -> dict[s
         MEMORY_GROUP: cfg.history_frames * PROPRIO_DIM,
     }
     if cfg.residual_future:
-        sizes["privileged"] = cfg.future_dim
+        sizes["privileged"] = cfg.future_dim  # optional at inference: see the module doc
     return sizes
 
 
@@ -156,6 +158,8 @@ class TextToMotionEncoder(nn.Module):
 
     def _check(self, obs: Mapping[str, Tensor]) -> None:
         for name, size in self.observation_sizes().items():
+            if name == "privileged" and name not in obs:
+                continue  # the residual ablation's future, absent in a text-to-motion rollout
             if name not in obs:
                 raise KeyError(f"{type(self).__name__} reads the observation group '{name}', which is missing")
             if obs[name].shape[-1] != size:
@@ -174,7 +178,7 @@ class TextToMotionEncoder(nn.Module):
         self._check(obs)
         self.state_norm.update(self._state(obs))
         self.history_norm.update(self._frames(obs).reshape(-1, PROPRIO_DIM))
-        if self.config.residual_future:
+        if self.config.residual_future and "privileged" in obs:
             self.future_norm.update(obs["privileged"])
 
     def forward(self, obs: Mapping[str, Tensor]) -> dict[str, Tensor]:
@@ -184,6 +188,9 @@ class TextToMotionEncoder(nn.Module):
         text = obs["goal"].reshape(state.shape[0], self.config.num_parts, self.config.text_dim)
         z = {p: enc(state, text[:, i], frames) for i, (p, enc) in enumerate(self.encoders.items())}
         if self.config.residual_future:
-            future = self.future_norm(obs["privileged"])
+            if "privileged" in obs:
+                future = self.future_norm(obs["privileged"])
+            else:  # no reference future: the training mean
+                future = state.new_zeros(state.shape[0], self.config.future_dim)
             z = {p: z[p] + self.residuals[p](future) for p in z}
         return z

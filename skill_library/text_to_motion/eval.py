@@ -65,8 +65,11 @@ class T2MEval:
 
 @torch.no_grad()
 def evaluate_t2m(policy, library: MotionLibrary, captions: CaptionEmbeddings, *, starts=STARTS, sim: SimConfig | None = None,
-                 backend: str = "mujoco", keep_motion: bool = True, progress=None) -> T2MEval:
-    """Roll out every clip of ``library`` once per start (see the module doc); ``policy(obs) -> (action, z)``."""
+                 backend: str = "mujoco", keep_motion: bool = True, progress=None, give_future: bool = False) -> T2MEval:
+    """Roll out every clip of ``library`` once per start (see the module doc); ``policy(obs) -> (action, z)``.
+
+    The policy sees no reference future (the ``privileged`` group), as a text-to-motion rollout has none;
+    ``give_future`` hands it over, for the "w/ residual" ablation's diagnostic (its branch then tracks)."""
     begin = time.perf_counter()
     was_training = policy.training
     policy.eval()
@@ -86,7 +89,7 @@ def evaluate_t2m(policy, library: MotionLibrary, captions: CaptionEmbeddings, *,
             faulted = torch.zeros(n, dtype=torch.bool)
             positions = []
             for k in range(max(steps)):
-                action, _ = policy(obs if getattr(policy.encoder.config, "residual_future", False) else _student_view(obs))
+                action, _ = policy(obs if give_future else _student_view(obs))
                 obs, _, _, _, info = env.step(action)
                 errors[k] = info["mean_body_error"]
                 faulted |= info["faulted"]
@@ -104,7 +107,7 @@ def evaluate_t2m(policy, library: MotionLibrary, captions: CaptionEmbeddings, *,
         env.close()
         policy.train(was_training)
         torch.set_num_threads(threads)
-    return T2MEval(results, time.perf_counter() - begin, {"clips": n, "backend": backend}, motions)
+    return T2MEval(results, time.perf_counter() - begin, {"clips": n, "backend": backend, "future_given": give_future}, motions)
 
 
 def _student_view(obs):

@@ -4,5 +4,5 @@ env: {num_envs: 128}
 task: {rsi_probability: 0.7, rmi_probability: 0.2}
 model:
   encoder: {num_parts: 2, latent_dim: 64, token_dim: 128, layers: 2, heads: 4, feedforward: 256, residual_future: true}
-algorithm: {steps_per_env: 32, epochs: 1, minibatches: 4, update_fraction: 0.25, lr: 1.0e-4, lambda_mr: 1.0e-3, lambda_ar: 5.0e-3, ar_phi: 0.99}
+algorithm: {steps_per_env: 32, epochs: 1, minibatches: 16, update_fraction: 1.0, lr: 1.0e-4, lambda_mr: 1.0e-3, lambda_ar: 5.0e-3, ar_phi: 0.99}
 runner: {iterations: 100000, checkpoint_minutes: 5, update_threads: 1, out: runs/text_to_motion_residual}
