@@ -110,7 +110,7 @@ def load_captioned_library(cfg, split: str | None = None, folder: Path | None = 
     from hetskills_runtime.motion.build import default_library_dir
 
     folder = Path(folder or cfg.data.library or default_library_dir())
-    ids = captioned_clip_ids(folder, split or cfg.data.split, cfg.data.min_seconds, cfg.data.max_seconds)
+    ids = captioned_clip_ids(folder, split or cfg.data.split, cfg.data.min_seconds, cfg.data.max_seconds, cfg.data.teacher_tracked)
     return MotionLibrary(folder, clip_ids=ids, contact_window=cfg.task.reward.contact_window)
 
 

@@ -28,6 +28,7 @@ def eval_t2m(
     skills: Optional[Path] = SkillsOption,
     library: Optional[Path] = LibraryOption,
     json_out: Optional[Path] = typer.Option(None, "--json", help="write every clip's result as JSON here"),
+    record: bool = typer.Option(False, "--record", help="store the success table and retrieval in the skill's manifest (metrics.<split>)"),
     give_future: bool = typer.Option(False, "--give-future", help="hand the policy the reference future (the 'w/ residual' ablation's diagnostic; a text-to-motion rollout has none)"),
 ) -> None:
     """Generate every captioned clip of a split (2-9 s) from its first caption, from the clip's first frame and
@@ -38,6 +39,8 @@ def eval_t2m(
 
     if split not in ("train", "test"):
         fail(f"--split must be train or test, got '{split}'")
+    if record and give_future:
+        fail("--record stores the skill's text-to-motion metrics; --give-future is a diagnostic that does not apply")
     evaluation = _skill().evaluation()
     try:
         policy = evaluation.policy_from_skills(skills)
@@ -50,7 +53,7 @@ def eval_t2m(
     retrieval = {}
     try:
         retrieval = evaluation.retrieval_rows(result, lib, captions)
-    except FileNotFoundError as exc:  # no shipped evaluator
+    except (FileNotFoundError, ValueError) as exc:  # no shipped evaluator, or fewer clips than one batch of 32
         console.print(f"retrieval: skipped ({str(exc).splitlines()[0]})", highlight=False)
     for name, row in retrieval.items():
         console.print(f"retrieval, {name}: " + ", ".join(f"R@{k} {row[f'R@{k}']:.3f}" for k in (1, 2, 3, 5)) + f", MedR {row['MedR']:.2f}",
@@ -59,6 +62,25 @@ def eval_t2m(
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps({**result.to_dict(), "retrieval": retrieval}, indent=1, default=float))
         console.print(f"wrote {json_out}")
+    if record:
+        _record(skills, split, result, retrieval, lib)
+
+
+def _record(skills: Optional[Path], split: str, result, retrieval: dict, lib) -> None:
+    import datetime
+    import os
+    import platform
+
+    from ..motion.build import portable_path
+    from ..skills import checkpoint_root
+    from ..skills.checkpoints import record_metrics
+
+    root = Path(skills) if skills is not None else checkpoint_root()
+    summary = {"success": result.table(), "retrieval": retrieval, "clips": len(lib), "library": portable_path(lib.folder),
+               "wall_time_s": result.wall_time_s, "machine": f"{platform.machine()} x{os.cpu_count()}",
+               "evaluated": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+    record_metrics(root / "text_to_motion", split, summary)
+    console.print(f"recorded metrics.{split} in {root / 'text_to_motion.json'}", highlight=False)
 
 
 def t2m(

@@ -6,6 +6,9 @@
 # minibatches (4 Adam steps per 4096 samples); its action loss still fell with every step at 1.3 steps/s, so
 # the CPU went to more Adam steps per collected sample (fresh labels, each used once). One update thread: two beside
 # another job on the same two cores made the update 5-10x slower (benchmarks/distill_throughput.py).
+# From iteration 2082 on, only the train clips the teacher tracks (data.teacher_tracked): before, 47% of the
+# episodes were on clips the teacher cannot track, whose labels lead off the clip.
+data: {teacher_tracked: docs/results/broad/shipped_train_2step.json}  # the 597 of 1122 train clips the teacher tracks
 env: {num_envs: 128}
 task: {rsi_probability: 0.7, rmi_probability: 0.2}
 model:

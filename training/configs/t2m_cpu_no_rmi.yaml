@@ -1,4 +1,5 @@
 # Ablation "w/o RMI" of stage 2: the same run with Randomized Memory Initialization off (RSI 0.7, first frame 0.3).
+data: {teacher_tracked: docs/results/broad/shipped_train_2step.json}  # the 597 of 1122 train clips the teacher tracks
 env: {num_envs: 128}
 task: {rsi_probability: 0.7, rmi_probability: 0.0}
 model:

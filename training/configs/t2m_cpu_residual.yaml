@@ -1,5 +1,6 @@
 # Ablation "w/ residual" of stage 2: a residual branch over the reference future beside the text encoder (the
 # shortcut MID removes; the paper reports it collapses to 0% success). Everything else as t2m_cpu.yaml.
+data: {teacher_tracked: docs/results/broad/shipped_train_2step.json}  # the 597 of 1122 train clips the teacher tracks
 env: {num_envs: 128}
 task: {rsi_probability: 0.7, rmi_probability: 0.2}
 model:

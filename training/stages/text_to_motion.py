@@ -34,6 +34,10 @@ class CaptionedClips:
     min_seconds: float = 2.0  # the paper drops clips shorter than 2 s or longer than 9 s for this stage
     max_seconds: float = 9.0
     text_cache: str = ""  # caption embeddings, computed once; empty: text_embeddings.safetensors in the library folder
+    # A tracking evaluation's JSON (`hetskills eval tracking --split train --json`) of the teacher: train only on
+    # the clips it tracked there. DAgger's labels are only as good as the teacher; on a clip it cannot track
+    # from the first frame they lead off the clip, and the episode ends within a second. Empty: every clip.
+    teacher_tracked: str = ""
 
 
 @dataclass
@@ -57,12 +61,31 @@ def load_t2m_config(path: str | Path | None, overrides: dict | None = None) -> T
     return load_yaml_config(TextToMotionTrainConfig, path, overrides)
 
 
-def captioned_clip_ids(folder: Path, split: str, min_seconds: float, max_seconds: float) -> list[str]:
+def captioned_clip_ids(folder: Path, split: str, min_seconds: float, max_seconds: float, teacher_tracked: str | Path = "") -> list[str]:
     entries = Manifest.read(folder).clips
     ids = [e.id for e in entries if e.split == split and e.captions and min_seconds <= e.duration <= max_seconds]
     if not ids:
         raise ValueError(f"{folder}: no {split} clips with captions between {min_seconds:g} and {max_seconds:g} s")
-    return ids
+    return tracked_clip_ids(ids, teacher_tracked) if teacher_tracked else ids
+
+
+def tracked_clip_ids(ids: list[str], results: str | Path) -> list[str]:
+    """The clips of ``ids`` that a tracking evaluation's JSON (``hetskills eval tracking --json``) marks successful."""
+    import json
+
+    try:
+        rows = json.loads(Path(results).read_text())["clips"]
+        success = {row["clip_id"]: bool(row["success"]) for row in rows}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"data.teacher_tracked: {results} is not a readable tracking evaluation (`hetskills eval tracking --json`): {exc}") from exc
+    missing = [i for i in ids if i not in success]
+    if missing:
+        raise ValueError(f"data.teacher_tracked: {results} has no result for {len(missing)} of the {len(ids)} clips (e.g. {missing[0]}); "
+                         "evaluate the teacher on this library's split again")
+    kept = [i for i in ids if success[i]]
+    if not kept:
+        raise ValueError(f"data.teacher_tracked: the teacher tracked none of the {len(ids)} clips in {results}")
+    return kept
 
 
 def teacher_view(obs: Observation) -> Observation:
@@ -88,7 +111,7 @@ class TextToMotionStage:
             from hetskills_runtime.motion.build import default_library_dir
 
             folder = Path(cfg.data.library or default_library_dir())
-            ids = captioned_clip_ids(folder, cfg.data.split, cfg.data.min_seconds, cfg.data.max_seconds)
+            ids = captioned_clip_ids(folder, cfg.data.split, cfg.data.min_seconds, cfg.data.max_seconds, cfg.data.teacher_tracked)
             library = MotionLibrary(folder, clip_ids=ids, contact_window=cfg.task.reward.contact_window)
         self.library = library
         if encode is None:
@@ -136,7 +159,8 @@ class TextToMotionStage:
         save_module(Path(root) / "text_to_motion", policy.encoder, {
             "name": "text_to_motion", "kind": "skill", "condition": TextToMotionEncoder.condition,
             "config": policy.encoder.config.to_dict(), "decoder_fingerprint": self.decoder_fingerprint,
-            "data": {"library": portable_path(self.library.folder), "clips": len(self.library), "split": self.cfg.data.split},
+            "data": {"library": portable_path(self.library.folder), "clips": len(self.library), "split": self.cfg.data.split,
+                     "teacher_tracked": self.cfg.data.teacher_tracked},
             "training": {"iterations": runner.iteration, "weights": weights, "samples": runner.samples,
                          "wall_time_s": round(runner.wall_time, 1), "machine": f"{platform.machine()} x{os.cpu_count()}",
                          "config": asdict(self.cfg)},
