@@ -13,7 +13,7 @@ from hetskills_runtime.sim.scene import Box, Platform, Scene
 
 PROGRAMS = Path(__file__).resolve().parents[1] / "programs"
 PAPER_PROMPTS = ["long_horizon", "two_boxes", "sit_strike_celebrate", "punch_kick_cartwheel"]
-SHIPPED_PROMPTS = PAPER_PROMPTS + ["demo_tracking"]  # the demo: a prompt that plans to a program that runs today
+SHIPPED_PROMPTS = PAPER_PROMPTS + ["demo_tracking", "demo_skills"]  # the demos: prompts that plan to programs that run today
 
 TWO_TABLES = Scene(objects=[
     Platform(name="table1", size=(0.6, 0.8, 0.5), position=(1.0, 0.0, 0.0)),

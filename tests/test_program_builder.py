@@ -121,8 +121,20 @@ def demo_tracking() -> Program:
     return b.build()
 
 
+def demo_skills() -> Program:
+    b = ProgramBuilder("demo_skills", description="A humanoid waves (tracking), raises both hands and waves its right hand while "
+                       "standing (text to motion), then walks off (tracking).")
+    wave = "bn2_wave-both-hands_normal_001"
+    b.tracking(wave, name="wave", init=spawn(pose=clip_frame(wave, 0.0)), until=schedule_complete())
+    b.text_to_motion("a person raises both hands", name="raise_hands", init=from_previous(memory="keep"), until=duration(3))
+    b.text_to_motion(arm="a person waves the right hand", body="a person stands still", name="wave_right_hand",
+                     init=from_previous(memory="keep"), until=duration(3))
+    b.tracking("bn2_walk_normal_001", name="walk", init=from_previous(memory="keep"), until=schedule_complete())
+    return b.build()
+
+
 BUILT = {"long_horizon": long_horizon, "two_boxes": two_boxes, "sit_strike_celebrate": sit_strike_celebrate,
-         "punch_kick_cartwheel": punch_kick_cartwheel, "demo_tracking": demo_tracking}
+         "punch_kick_cartwheel": punch_kick_cartwheel, "demo_tracking": demo_tracking, "demo_skills": demo_skills}
 
 
 @pytest.mark.parametrize("name", sorted(BUILT))

@@ -195,8 +195,9 @@ def test_demo_clips_exist_in_the_starter_library():
         ids = {e.id for e in Manifest.read(default_library_dir()).clips}
     except FileNotFoundError:
         pytest.skip("starter library not built (`hetskills data build`)")
-    demo = load_program(ROOT / "programs" / "demo_tracking.yaml")
-    assert {u.condition.clip for u in demo.units} <= ids
+    for name in ("demo_tracking", "demo_skills"):
+        demo = load_program(ROOT / "programs" / f"{name}.yaml")
+        assert {u.condition.clip for u in demo.units if u.skill == "tracking"} <= ids
 
 
 @pytest.mark.parametrize("path", PROGRAMS, ids=lambda p: p.name)

@@ -231,7 +231,7 @@ def test_a_vr_tracking_unit_compiles_and_runs_to_its_clips_end(vr_registered, tm
         off = SimpleNamespace(**{k: getattr(state, k).clone() for k in ("body_pos", "body_rot", "body_vel", "body_angvel")})
         off.body_pos[:, [body_index(b) for b in bodies], 0] += 1.0
         assert skill.status(off, schedule, executor.dt).lost.tolist() == [lost] * 2
-    with pytest.raises(ValueError, match="clip files"):
+    with pytest.raises(ValueError, match=r"x.npz: no such file \(a .npz head/hands file was expected\)"):
         skill.begin(unit.model_copy(update={"condition": unit.condition.model_copy(update={"clip": None, "file": "x.npz"})}), context)
 
 

@@ -96,15 +96,44 @@ def _clip_refs(program: Program) -> list[tuple[tuple, str]]:
     return refs
 
 
+def program_file_path(program: Program, file: str) -> Path:
+    """A file a program names: as given when absolute, else against the program file's folder (the
+    working directory for a program built in Python)."""
+    path = Path(file).expanduser()
+    if path.is_absolute() or program.source_path is None:
+        return path
+    return program.source_path.parent / path
+
+
+def headset_file_problem(path: Path) -> str | None:
+    """Why a VR tracking unit's head-and-hands file cannot be played, or None."""
+    from ..motion.three_point import load_three_point
+    from ..sim.model import SimConfig
+
+    try:
+        load_three_point(path, 1.0 / SimConfig().control_dt)  # the default control rate: the check, not the playback
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
 def clip_problems(program: Program, library_dir: Path | None = None) -> tuple[list[str], list[str]]:
     """(problems, clip ids): clip files the executor cannot read yet and clip ids the library lacks,
     each located at the field that names it."""
     from ..motion.build import default_library_dir
 
     library_dir = Path(library_dir or default_library_dir())
-    files = [i for i, u in enumerate(program.units) if _plays_a_clip(u) and u.condition.file is not None]
-    problems = [f"{_at(program, ('units', i, 'condition', 'file'))}: clip files are not supported by the executor yet; "
-                "import the file into a library" for i in files]
+    problems = []
+    for i, unit in enumerate(program.units):
+        if not _plays_a_clip(unit) or unit.condition.file is None:
+            continue
+        where = _at(program, ("units", i, "condition", "file"))
+        if unit.skill == "vr_tracking":  # recorded head and hands (motion/three_point.py), checked now, not mid-run
+            problem = headset_file_problem(program_file_path(program, unit.condition.file))
+            if problem:
+                problems.append(f"{where}: {problem}")
+        else:
+            problems.append(f"{where}: clip files are not supported by the executor yet; import the file into a library")
     refs = _clip_refs(program)
     clip_ids = list(dict.fromkeys(c for _, c in refs))
     try:

@@ -80,8 +80,11 @@ class TrackingCondition(_Playback):
 
 class VRTrackingCondition(_Playback):
     """VR tracking: follow head and both-hand trajectories (the Head, L_Hand and R_Hand bodies of
-    the source); the rest of the body is the skill's own. ``file`` may also be a .npz with ``fps``
-    and ``head``, ``left_hand``, ``right_hand`` arrays (T, 7): position xyz (m), quaternion wxyz."""
+    the source); the rest of the body is the skill's own. ``file`` is recorded headset data, not a
+    clip: a .npz with ``head``, ``left_hand``, ``right_hand`` arrays (T, 7) = position xyz (m),
+    quaternion wxyz, and ``fps`` (or ``time`` (T,) s), or a .csv with a ``time,head_x,...,right_hand_qz``
+    header (:mod:`hetskills_runtime.motion.three_point`; world frame, Z up). ``start``/``end`` are
+    seconds from the file's first sample; ``align: character`` places its head at the character's."""
 
 
 class TextToMotionCondition(_Model):
