@@ -309,3 +309,28 @@ def test_humanoid_primitives_follow_mujoco_geoms():
         else:
             row += 1
     assert row == len(prims.kind)
+
+
+def test_the_fast_scene_encoding_writes_what_json_dumps_writes():
+    """/scene's pre-formatted primitives (Primitives.to_foxglove_json) are byte for byte json.dumps of to_foxglove's
+    dicts, for the humanoid and the scene objects, with and without an override colour, for poses whose text has
+    exponents (1e-05), large values and -0.0; the written-out cross product is np.cross's, bit for bit."""
+    from hetskills_runtime.record.foxglove_scene import _cross, object_shape
+
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    assert np.array_equal(_cross(a, b), np.cross(a, b))
+    shapes = [humanoid_primitives()] + [object_shape(o).prims for o in _scene().objects]
+    for prims in shapes:
+        n = len(prims.kind)
+        for scale in (1.0, 3e-5, 4e4):
+            pos = rng.normal(size=(n, 3)) * scale
+            pos[0, 0] = -1e-7  # rounds to -0.0
+            quat = rng.normal(size=(n, 4))
+            quat /= np.linalg.norm(quat, axis=-1, keepdims=True)
+            for rgba in (None, (0.1, 0.2, 0.3, 1.0)):
+                expected = json.dumps(prims.to_foxglove(pos, quat, rgba), separators=(",", ":"))[1:-1]
+                assert prims.to_foxglove_json(pos, quat, rgba) == expected
+    pos[0, 1] = np.nan
+    with pytest.raises(ValueError, match="JSON"):
+        prims.to_foxglove_json(pos, quat)

@@ -238,18 +238,14 @@ def _headset_program(tmp_path):
 
 
 def test_a_vr_tracking_unit_plays_a_headset_file_to_its_end_in_the_executor(vr_skills, tmp_path, monkeypatch):
-    from hetskills_runtime.program.compile import ExecutionPlan, load_checkpoints
+    """Compiled and run as `hetskills exec` does; the relative file resolves against the program's folder."""
+    from hetskills_runtime.program.compile import compile_program
     from hetskills_runtime.program.executor import ProgramExecutor
-    from hetskills_runtime.skills import DECODER_NAME, get
+    from hetskills_runtime.skills import get
 
     program = _headset_program(tmp_path)
-    monkeypatch.chdir(tmp_path)  # the executor does not pass the program's folder to a skill: relative to the cwd
-    # The plan compile_program builds, less its refusal of clip files (compile.clip_problems; see the xfail below).
-    checkpoints, problems = load_checkpoints(program, vr_skills)
-    assert problems == []
-    decoder, decoder_manifest = checkpoints.pop(DECODER_NAME)
-    plan = ExecutionPlan(program, decoder, decoder_manifest, {k: m for k, (m, _) in checkpoints.items()},
-                         {k: man for k, (_, man) in checkpoints.items()}, tmp_path / "no_library", [])
+    monkeypatch.chdir("/")  # not the program's folder
+    plan = compile_program(program, skills_root=vr_skills, library_dir=tmp_path / "no_library")
     skill, aimed = get("vr_tracking"), []
     goal = skill.goal
 

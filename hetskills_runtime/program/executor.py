@@ -220,7 +220,11 @@ class ProgramExecutor:
 
     # -- running ------------------------------------------------------------------------
     def run(self) -> list[UnitOutcome]:
-        with _one_torch_thread(self.episodes == 1):
+        # inference_mode around the whole program, not only the networks: the many small tensor ops of goals,
+        # statuses, predicates and resets then skip autograd's bookkeeping (most of a 10-15% saving per step at batch 1;
+        # the same kernels, so the same numbers). The whole program, so that no tensor made in it (the
+        # simulation's readout) is later written in place outside inference mode.
+        with _one_torch_thread(self.episodes == 1), torch.inference_mode():
             return self._run_program()
 
     def _run_program(self) -> list[UnitOutcome]:
@@ -282,9 +286,13 @@ class ProgramExecutor:
         if keep_start:
             self._start_state = self._snapshot(env_ids)
         n = len(env_ids)
+        # Every environment, in order (the usual case): whole tensors in place of row-gathered copies (the same values).
+        every = n == self.episodes and bool((env_ids == torch.arange(n)).all())
+        pick = None if every else env_ids
         readout = self.sim.readout()
-        context = UnitContext(_Rows(readout, env_ids), self.library, self.program.scene,
-                              unit.initialization.starts_from_previous, program_time, self.dt, encoder, self.plan.library_dir)
+        context = UnitContext(_Rows(readout, pick), self.library, self.program.scene,
+                              unit.initialization.starts_from_previous, program_time, self.dt, encoder, self.plan.library_dir,
+                              self.program.source_path.parent if self.program.source_path is not None else None)
         condition = skill.begin(unit, context)
         evaluator = TerminateEvaluator(unit.terminate, self.program.scene, n)
         start_objects = {k: readout.object_pos[env_ids, j].clone() for j, k in enumerate(self.object_names)}
@@ -297,22 +305,28 @@ class ProgramExecutor:
         if self.recorder is not None:
             self.recorder.unit_event(index, unit.name or unit.skill, unit.skill, "start", time_s=self.time)
         steps = int(math.ceil(self.max_unit_seconds / self.dt))
-        rows = _Rows(readout, env_ids)  # the rows of the latest readout: the next goal's state and this step's status
+        rows = _Rows(readout, pick)  # the rows of the latest readout: the next goal's state and this step's status
         for _ in range(steps):
-            inputs = Observation({**skill.goal(rows, condition, elapsed), "history": self.prev_action[env_ids]})
-            with torch.inference_mode():
-                latents = encoder(inputs)
-                action = self.plan.decoder(inputs["proprioception"], latents)
-            targets = self.prev_action.clone()
-            targets[env_ids] = action
+            history = self.prev_action if every else self.prev_action[env_ids]  # every: the tensor itself, read before its update
+            inputs = Observation({**skill.goal(rows, condition, elapsed), "history": history})
+            latents = encoder(inputs)  # in inference mode: run() holds it
+            action = self.plan.decoder(inputs["proprioception"], latents)
+            if every:
+                targets = action
+            else:  # the other environments hold their previous targets
+                targets = self.prev_action.clone()
+                targets[env_ids] = action
             readout = self.sim.step(targets)
-            self.prev_action[env_ids] = action
+            if every:
+                self.prev_action.copy_(action)
+            else:
+                self.prev_action[env_ids] = action
             elapsed += self.dt
             self.time += self.dt
-            rows = _Rows(readout, env_ids)
+            rows = _Rows(readout, pick)
             status = skill.status(rows, condition, elapsed)
             low = rows.body_pos[:, 0, 2] < FALL_HEIGHT
-            faulted = readout.faulted[env_ids]
+            faulted = readout.faulted if every else readout.faulted[env_ids]
             fell = status.lost | low | faulted
             ctx = StepContext(
                 rows.body_pos, {k: rows.object_pos[:, j] for j, k in enumerate(self.object_names)},
@@ -367,13 +381,10 @@ def _failure(faulted: bool, low: bool, lost_reason: str) -> str:
 
 class _Rows:
     """Row selection of a SimReadout: the humanoid's bodies and, when the scene has free objects
-    (boxes, strike targets), their live poses, which the object skills read."""
+    (boxes, strike targets), their live poses, which the object skills read. ``rows`` None: every
+    row, the readout's own tensors (no copies)."""
 
-    def __init__(self, readout, rows: Tensor):
-        self.body_pos = readout.body_pos[rows]
-        self.body_rot = readout.body_rot[rows]
-        self.body_vel = readout.body_vel[rows]
-        self.body_angvel = readout.body_angvel[rows]
-        for name in ("object_pos", "object_rot", "object_vel", "object_angvel"):
+    def __init__(self, readout, rows: Tensor | None):
+        for name in ("body_pos", "body_rot", "body_vel", "body_angvel", "object_pos", "object_rot", "object_vel", "object_angvel"):
             value = getattr(readout, name, None)
-            setattr(self, name, None if value is None else value[rows])
+            setattr(self, name, value if value is None or rows is None else value[rows])

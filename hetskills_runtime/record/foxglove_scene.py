@@ -8,6 +8,7 @@ the fields of a ``foxglove.SceneEntity``.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -20,8 +21,8 @@ from ..character.skeleton import BODY_NAMES
 
 # -- quaternions and Foxglove message fields -------------------------------------------------
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
     return np.stack([
         aw * bw - ax * bx - ay * by - az * bz,
         aw * bx + ax * bw + ay * bz - az * by,
@@ -30,10 +31,18 @@ def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ], axis=-1)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of (..., 3) arrays written out: the same products and differences in the same order (so the
+    same numbers), without np.cross's per-call axis handling, which dominates for the few dozen rows here."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     w, u = q[..., :1], q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * _cross(u, v)
+    return v + w * t + _cross(u, t)
 
 
 def _yaw_quat(yaw: float) -> np.ndarray:
@@ -107,6 +116,40 @@ class Primitives:
                 prim["top_scale"] = 1.0
             out[kind + "s"].append(prim)
         return out
+
+    def to_foxglove_json(self, pos: np.ndarray, quat: np.ndarray, rgba: Sequence[float] | None = None) -> str:
+        """The JSON members ``"cubes":[...],"spheres":[...],"cylinders":[...]`` of :meth:`to_foxglove`, byte for byte what
+        ``json.dumps(..., separators=(",", ":"))`` writes for them, about twice as fast: sizes and colours are encoded
+        once per ``rgba``, and each frame only fills the rounded poses into a format string (``%r`` of a float is
+        the text json writes for it)."""
+        fmt, order = self._json_format(rgba)
+        poses = np.concatenate([np.round(pos, _R), np.round(quat, 6)[:, [1, 2, 3, 0]]], axis=1)  # x y z, qx qy qz qw
+        if not np.isfinite(poses).all():  # what json.dumps(..., allow_nan=False) refuses
+            raise ValueError("Out of range float values are not JSON compliant")
+        return fmt % tuple(poses[order].ravel().tolist())
+
+    def _json_format(self, rgba: Sequence[float] | None) -> tuple[str, list[int]]:
+        """(format string of :meth:`to_foxglove_json`, primitive index of each pose in it), cached per ``rgba``."""
+        cache = self.__dict__.setdefault("_json_cache", {})  # a frozen dataclass: the cache lives in its __dict__
+        key = None if rgba is None else tuple(float(c) for c in rgba)
+        if key not in cache:
+            override = None if rgba is None else _color(rgba)
+            colors, size_l = self._colors(), np.round(self.size, _R).tolist()
+            pose = '{"pose":{"position":{"x":%r,"y":%r,"z":%r},"orientation":{"x":%r,"y":%r,"z":%r,"w":%r}},'
+            members, order = [], []
+            for kind in ("cube", "sphere", "cylinder"):  # to_foxglove's member order
+                items = []
+                for i in (i for i, k in enumerate(self.kind) if k == kind):
+                    sx, sy, sz = size_l[i]
+                    rest = {"size": {"x": sx, "y": sy, "z": sz}, "color": override or colors[i]}
+                    if kind == "cylinder":
+                        rest.update(bottom_scale=1.0, top_scale=1.0)
+                    constant = json.dumps(rest, separators=(",", ":"))[1:].replace("%", "%%")  # '"size":...}', closing the primitive
+                    items.append(pose + constant)
+                    order.append(i)
+                members.append(f'"{kind}s":[' + ",".join(items) + "]")
+            cache[key] = (",".join(members), order)
+        return cache[key]
 
     def _colors(self) -> list[dict]:
         cached = self.__dict__.get("_color_cache")

@@ -137,6 +137,11 @@ def to_ns(time_s: float) -> int:
     return int(round(t * 1e9))
 
 
+def _dumps(message: Any) -> str:
+    """The JSON text of every message: compact, no NaN or infinity."""
+    return json.dumps(message, separators=(",", ":"), allow_nan=False)
+
+
 def _stamp(ns: int) -> dict:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
@@ -324,7 +329,11 @@ class McapRecorder:
         return self._channels[topic]
 
     def _write(self, topic: str, ns: int, message: dict) -> None:
-        data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
+        self._write_json(topic, ns, _dumps(message))
+
+    def _write_json(self, topic: str, ns: int, text: str) -> None:
+        """:meth:`_write` of a message already encoded as :func:`_dumps` would encode it."""
+        data = text.encode()
         with self._state.critical():
             if self._state.closed:
                 raise ValueError(f"{self.path}: the recorder is closed")
@@ -393,12 +402,11 @@ class McapRecorder:
                 raise ValueError(f"{what} contains NaN or infinite values")
 
         stamp = _stamp(ns)
-        entities = []
-        for env, row in zip(envs, rows):
-            entities.append(self._humanoid_entity(env, stamp, bp[row], br[row]))
-        entities.extend(self._object_entities(stamp, envs, rows, opos, orot))
+        # The /scene message as _dumps({"deletions": [], "entities": [...]}) writes it, the humanoids' entities pre-encoded.
+        entities = [self._humanoid_entity_json(env, stamp, bp[row], br[row]) for env, row in zip(envs, rows)]
+        entities += [_dumps(entity) for entity in self._object_entities(stamp, envs, rows, opos, orot)]
         with self._state.critical():  # a signal waits for the whole frame: /scene and /humanoid/qpos agree
-            self._write(TOPIC_SCENE, ns, {"deletions": [], "entities": entities})
+            self._write_json(TOPIC_SCENE, ns, '{"deletions":[],"entities":[' + ",".join(entities) + "]}")
             if q is not None:
                 t = ns / 1e9
                 for env, row in zip(envs, rows):
@@ -416,21 +424,24 @@ class McapRecorder:
         qpos = np.concatenate([bp[:, 0], br[:, 0], hinges], axis=1)
         self.frame(time_s, bp, br, qpos, readout.object_pos, readout.object_rot, env_ids=env_ids)
 
-    def _humanoid_entity(self, env: int, stamp: dict, body_pos: np.ndarray, body_rot: np.ndarray) -> dict:
+    def _humanoid_entity_json(self, env: int, stamp: dict, body_pos: np.ndarray, body_rot: np.ndarray) -> str:
+        """The JSON text of the humanoid's ``SceneEntity`` (the dict's members in this order: the fields before the
+        primitives, the primitives (:meth:`Primitives.to_foxglove_json`), the fields after)."""
         prims = self._humanoid
         rot = body_rot / np.maximum(np.linalg.norm(body_rot, axis=-1, keepdims=True), 1e-12)
         pos, quat = prims.posed(body_pos, rot)
         color = ENV_COLORS[env % len(ENV_COLORS)]
-        entity = {"timestamp": stamp, "frame_id": FRAME_ID, "id": f"humanoid/{env}", "lifetime": {"sec": 0, "nsec": 0},
-                  "frame_locked": False, "metadata": [{"key": "env", "value": str(env)}],
-                  **prims.to_foxglove(pos, quat, rgba=None if env == 0 else color), "lines": [], "arrows": [], "texts": []}
+        before = {"timestamp": stamp, "frame_id": FRAME_ID, "id": f"humanoid/{env}", "lifetime": {"sec": 0, "nsec": 0},
+                  "frame_locked": False, "metadata": [{"key": "env", "value": str(env)}]}
+        after: dict[str, list] = {"lines": [], "arrows": [], "texts": []}
         if self.labels:
             unit = self._current_unit.get(env) or self._current_unit.get(None)
             text = f"env {env}" + (f": {unit}" if unit else "")
             head = body_pos[BODY_NAMES.index("Head")] + np.array([0.0, 0.0, 0.35])
-            entity["texts"].append({"pose": _pose(head, _IDENTITY), "billboard": True, "font_size": 0.1,
-                                    "scale_invariant": False, "color": _color((1, 1, 1, 1)), "text": text})
-        return entity
+            after["texts"].append({"pose": _pose(head, _IDENTITY), "billboard": True, "font_size": 0.1,
+                                   "scale_invariant": False, "color": _color((1, 1, 1, 1)), "text": text})
+        members = prims.to_foxglove_json(pos, quat, rgba=None if env == 0 else color)
+        return _dumps(before)[:-1] + "," + members + "," + _dumps(after)[1:]  # "{" + members + "}" of each dict
 
     def _object_entities(self, stamp: dict, envs: list[int], rows: list[int], opos, orot) -> list[dict]:
         out = []

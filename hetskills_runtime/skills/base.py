@@ -39,6 +39,7 @@ class UnitContext:
     dt: float  # control step, s
     encoder: Any = None  # the unit's encoder (its config may say how much of the condition it reads)
     library_dir: Any = None  # the motion library folder the program was compiled against (for clips it does not name)
+    program_dir: Any = None  # the program file's folder, which relative file paths resolve against (None: built in Python)
 
 
 @dataclass
