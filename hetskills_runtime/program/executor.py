@@ -18,6 +18,11 @@ started in, humanoid and free objects; once the retries are spent the episode go
 next unit, as with skip). :attr:`UnitOutcome.attempt_log` keeps every attempt and
 :attr:`UnitOutcome.policy` what the failure policy did.
 
+Judging: a skill that overrides :meth:`~hetskills_runtime.skills.Skill.judge` (text-to-motion: how well
+the motion matches the prompt) gets, after each attempt, the body positions of every control step of
+that attempt ((T, n, 24, 3), kept for it alone: other skills' units keep none); its per-episode dict
+lands in :attr:`UnitOutcome.judged` (and in that attempt's :attr:`UnitOutcome.attempt_log` entry).
+
 What happens at a switch from unit i to unit i+1, in the same control step: unit i's per-episode
 ends are recorded (``/units``); unit i+1's encoder is put in place of unit i's (already loaded at
 compile time, so a dictionary look-up; the shared decoder stays); its initialization is applied --
@@ -57,7 +62,7 @@ from ..env.observation import Observation
 from ..motion.library import MotionLibrary
 from ..sim.backend import HumanoidState, make_backend
 from ..sim.model import SimConfig, SimModel
-from ..skills import UnitContext
+from ..skills import Skill, UnitContext
 from ..skills.registry import trained_sim_config
 from .compile import ExecutionPlan
 from .models import Retry
@@ -79,7 +84,8 @@ class UnitOutcome:
     started_s: float = 0.0  # program time at the start of the last attempt
     ended_s: float = 0.0  # program time at which the last attempt ended for this episode
     policy: str = ""  # what on_failure did: "", "aborted", "skipped", "retried", "retried, then went on"
-    attempt_log: list[dict] = field(default_factory=list)  # every attempt: attempt, ended_by, success, seconds, started_s
+    attempt_log: list[dict] = field(default_factory=list)  # every attempt: attempt, ended_by, success, seconds, started_s[, judged]
+    judged: dict | None = None  # the skill's verdict on the last attempt (Skill.judge), None where it gives none
 
 
 def _yaw_quat(yaw: Tensor) -> Tensor:
@@ -109,6 +115,7 @@ class ProgramExecutor:
         self.time = 0.0
         self.prev_action = torch.zeros(episodes, NUM_DOFS)
         self.swap_seconds: list[float] = []
+        self.positions_kept = 0  # control steps whose body positions were kept for a skill's judge (0: none judged)
         if jitter < 0 or jitter_yaw < 0:
             raise ValueError(f"jitter must be >= 0 m and jitter_yaw >= 0 degrees, got {jitter:g} and {jitter_yaw:g}")
         self.jitter = float(jitter)
@@ -244,12 +251,14 @@ class ProgramExecutor:
                     rows = torch.tensor([row[int(e)] for e in todo])
                     again = (self._start_state[0].select(rows), self._start_state[1][rows])
                 started = self.time
-                ended_by, success, seconds = self._run_unit(index, unit, todo, again, keep_start=attempt == 1 and retries > 0)
+                ended_by, success, seconds, judged = self._run_unit(index, unit, todo, again, keep_start=attempt == 1 and retries > 0)
                 for k, env in enumerate(todo.tolist()):
+                    verdict = judged[k] if judged is not None else None
                     logs[env].append({"attempt": attempt, "ended_by": ended_by[k], "success": bool(success[k]),
-                                      "seconds": round(float(seconds[k]), 6), "started_s": round(started, 6)})
+                                      "seconds": round(float(seconds[k]), 6), "started_s": round(started, 6),
+                                      **({"judged": verdict} if verdict is not None else {})})
                     results[env] = UnitOutcome(index, name, unit.skill, env, ended_by[k], bool(success[k]), float(seconds[k]), attempt,
-                                               started, started + float(seconds[k]), "", logs[env])
+                                               started, started + float(seconds[k]), "", logs[env], verdict)
                 failed = todo[~success]
                 if attempt <= retries and len(failed):
                     attempt += 1
@@ -274,10 +283,14 @@ class ProgramExecutor:
                                                 self.time, self.time, "not run"))
         return outcomes
 
-    def _run_unit(self, index: int, unit, env_ids: Tensor, restart=None, keep_start: bool = False) -> tuple[list[str], Tensor, Tensor]:
+    def _run_unit(self, index: int, unit, env_ids: Tensor, restart=None,
+                  keep_start: bool = False) -> tuple[list[str], Tensor, Tensor, list | None]:
         """One unit in episodes ``env_ids``: the one control loop of every skill (``restart``: ``start`` of :meth:`_initialize`;
-        ``keep_start``: keep the state after the initialization for retries)."""
+        ``keep_start``: keep the state after the initialization for retries). Returns each episode's end reason, success,
+        seconds, and the skill's judge's verdicts (None: the skill has no judge, or it gave none)."""
         skill = skills.get(unit.skill)
+        judging = getattr(type(skill), "judge", Skill.judge) is not Skill.judge
+        kept: list[Tensor] = []  # with a judge: the body positions after every step of this attempt
         start = time.perf_counter()
         encoder = self.plan.encoders[unit.skill]
         self.swap_seconds.append(time.perf_counter() - start)
@@ -306,7 +319,10 @@ class ProgramExecutor:
             self.recorder.unit_event(index, unit.name or unit.skill, unit.skill, "start", time_s=self.time)
         steps = int(math.ceil(self.max_unit_seconds / self.dt))
         rows = _Rows(readout, pick)  # the rows of the latest readout: the next goal's state and this step's status
-        for _ in range(steps):
+        lengths = torch.zeros(n, dtype=torch.long)  # control steps each episode's unit ran
+        ran = 0
+        for step in range(steps):
+            ran = step + 1
             history = self.prev_action if every else self.prev_action[env_ids]  # every: the tensor itself, read before its update
             inputs = Observation({**skill.goal(rows, condition, elapsed), "history": history})
             latents = encoder(inputs)  # in inference mode: run() holds it
@@ -324,6 +340,8 @@ class ProgramExecutor:
             elapsed += self.dt
             self.time += self.dt
             rows = _Rows(readout, pick)
+            if judging:
+                kept.append(rows.body_pos.clone())
             status = skill.status(rows, condition, elapsed)
             low = rows.body_pos[:, 0, 2] < FALL_HEIGHT
             faulted = readout.faulted if every else readout.faulted[env_ids]
@@ -343,19 +361,25 @@ class ProgramExecutor:
                     ended_by[k], success[k] = _failure(bool(faulted[k]), bool(low[k]), status.lost_reason), False
                 else:
                     ended_by[k], success[k] = reasons[k], not bool(failed_pred[k])
-                ended[k], seconds[k] = True, elapsed
+                ended[k], seconds[k], lengths[k] = True, elapsed, ran
             if self.progress is not None:
                 self.progress(index, status.progress)
             if ended.all():
                 break
         for k in range(n):
             if not ended[k]:
-                ended_by[k], success[k], seconds[k] = "stopped (max unit time)", True, elapsed
+                ended_by[k], success[k], seconds[k], lengths[k] = "stopped (max unit time)", True, elapsed, ran
+        judged = None
+        if judging and kept:
+            self.positions_kept += len(kept)
+            judged = skill.judge(unit, torch.stack(kept), self.dt, lengths)
+            if judged is not None and len(judged) != n:
+                raise ValueError(f"{unit.skill}.judge gave {len(judged)} verdicts for {n} episodes")
         if self.recorder is not None:
             for k in range(n):
                 self.recorder.unit_event(index, unit.name or unit.skill, unit.skill, "end", reason=ended_by[k],
                                          success=bool(success[k]), time_s=self.time, env=int(env_ids[k]))
-        return ended_by, success, seconds
+        return ended_by, success, seconds, judged
 
 
 @contextmanager

@@ -5,14 +5,26 @@ episode) into:
 
 - ``units``: per unit, the success rate over the K episodes (the final attempt's verdict), the
   mean duration (of the episodes that ran it), the count of each failure reason, the attempts and
-  what the failure policy did (retried / skipped / aborted, counts);
+  what the failure policy did (retried / skipped / aborted, counts); ``judged``: the skill's verdicts
+  (:meth:`~hetskills_runtime.skills.Skill.judge`) summed up over the episodes that have one, else None:
+  ``episodes`` (how many have one), each number's mean over the episodes that give it, each string
+  (the value where all agree, else ``{value: count}``). A ``text_to_motion`` unit's verdict is its
+  text match, how well the motion matched the prompt (surviving the unit says nothing of it):
+  ``text_rank`` (mean rank of the prompt among the candidate captions, 1 = best), ``text_r1`` /
+  ``text_r5`` (share of the episodes whose prompt ranked <= 1 / <= 5), ``text_candidates`` (32: the
+  prompt and 31 distractors), ``text_cosine`` (mean motion-prompt cosine), ``text_prompt``,
+  ``text_scored`` (share of the judged episodes that got a rank; the others ran too short, the
+  reason in ``text_unscored``); the rank means and shares are over the ranked episodes;
 - ``handoffs``: per unit boundary i -> i+1, among the episodes whose unit i succeeded and that ran
   unit i+1, how many had unit i+1's first attempt fail within ``window`` seconds of the switch (a
   fall, losing the condition, a timeout predicate or a simulation fault), with the reasons;
 - ``completed_all``: the share of episodes whose every unit succeeded;
-- ``episodes``: every episode's rows (every attempt) and, with jitter, its layout offsets.
+- ``episodes_detail``: every episode's rows (every attempt) and, with jitter, its layout offsets; a row's
+  ``judged`` is the skill's verdict on that episode's last attempt (None: none; each attempt_log entry
+  has its own ``judged`` where it got one).
 
-:func:`report_table` formats the same numbers as a :class:`rich.table.Table`.
+:func:`report_table` formats the same numbers as a :class:`rich.table.Table` (with a "text match"
+column when some unit has a text rank).
 """
 
 from __future__ import annotations
@@ -46,6 +58,7 @@ def build_report(program, outcomes, episodes: int, *, seed: int = 0, jitter: flo
             "mean_seconds": sum(o.seconds for o in ran) / len(ran) if ran else None,
             "failures": dict(sorted(failures.items())),
             "attempts": sum(o.attempts for o in rows), "policy": dict(sorted(policy.items())),
+            "judged": judged_summary(rows),
         })
     handoffs = []
     for i in range(len(program.units) - 1):
@@ -77,6 +90,34 @@ def build_report(program, outcomes, episodes: int, *, seed: int = 0, jitter: flo
     }
 
 
+def judged_summary(outcomes) -> dict | None:
+    """The judge's per-episode verdicts of one unit summed up (see the module doc); None when there are none."""
+    verdicts = [o.judged for o in outcomes if getattr(o, "judged", None)]
+    if not verdicts:
+        return None
+    out: dict = {"episodes": len(verdicts)}
+    for key in dict.fromkeys(k for v in verdicts for k in v):
+        values = [v[key] for v in verdicts if key in v and v[key] is not None]
+        if key == "episodes" or not values:
+            continue
+        if all(isinstance(x, (int, float)) for x in values):
+            out[key] = round(sum(float(x) for x in values) / len(values), 6)
+        elif len(set(map(str, values))) == 1:
+            out[key] = values[0]
+        else:
+            out[key] = dict(sorted(Counter(map(str, values)).items()))
+    return out
+
+
+def text_match_cell(judged: dict | None) -> str:
+    """A unit's text match for the table: "R@1 / R@5, rank <mean rank>/<candidates>", "-" without one."""
+    if not judged or "text_r1" not in judged:
+        return "-" if not judged or "text_unscored" not in judged else "not scored (too short)"
+    cell = f"{judged['text_r1']:.0%} / {judged['text_r5']:.0%}, rank {judged['text_rank']:.1f}/{judged['text_candidates']:g}"
+    scored = judged.get("text_scored", 1.0)
+    return cell + (f" ({scored:.0%} scored)" if scored < 1 else "")
+
+
 def _row(o) -> dict:
     d = asdict(o)
     for key in ("seconds", "started_s", "ended_s"):
@@ -91,7 +132,8 @@ def report_table(report: dict):
     k = report["episodes"]
     units = Table(title=f"{report['program']}: {k} episode(s), {report['completed_episodes']}/{k} "
                         f"({report['completed_all']:.0%}) completed every unit")
-    for col in ("unit", "skill", "success", "mean s", "failures (count)", "on failure"):
+    text = any(u.get("judged") and ("text_r1" in u["judged"] or "text_unscored" in u["judged"]) for u in report["units"])
+    for col in ("unit", "skill", "success", "mean s", "failures (count)", "on failure") + (("text match R@1 / R@5",) if text else ()):
         units.add_column(col)
     for u in report["units"]:
         fails = ", ".join(f"{r}: {c}" for r, c in u["failures"].items()) or "-"
@@ -99,7 +141,7 @@ def report_table(report: dict):
         on_failure = u["on_failure"] if isinstance(u["on_failure"], str) else f"retry {u['on_failure']['retry']}"
         mean = "-" if u["mean_seconds"] is None else f"{u['mean_seconds']:.2f}"
         units.add_row(str(u["name"]), u["skill"], f"{u['succeeded']}/{k} ({u['success_rate']:.0%})", mean, fails,
-                      on_failure + (f" ({policy})" if policy else ""))
+                      on_failure + (f" ({policy})" if policy else ""), *((text_match_cell(u.get("judged")),) if text else ()))
     if not report["handoffs"]:
         return units, None
     hand = Table(title=f"handoffs: next unit failed within {report['handoffs'][0]['window_s']:g} s of the switch")

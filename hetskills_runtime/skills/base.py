@@ -9,7 +9,9 @@ instance (:func:`hetskills_runtime.skills.register`). Everything else reaches it
 - the executor: ``begin(unit, context)`` resolves a unit's condition once (a clip aligned to the
   character, a text embedding, ...); then every control step ``goal(state, condition, t)`` gives
   the encoder's named inputs and ``status(state, condition, t)`` says whether the unit's own
-  schedule is done and whether the character lost it;
+  schedule is done and whether the character lost it; after each attempt of a unit,
+  ``judge(unit, body_pos, dt, lengths)`` may score what the character did (optional: the base
+  returns None, and the executor then keeps no positions for it);
 - training and evaluation: ``training_task`` / ``evaluate`` (the skill folder's own modules;
   the runtime never imports them).
 
@@ -74,6 +76,23 @@ class Skill(ABC):
 
     @abstractmethod
     def status(self, state: Any, condition: Any, t: float) -> UnitStatus: ...
+
+    def judge(self, unit: Any, body_pos: Tensor, dt: float, lengths: Tensor) -> list[dict | None] | None:
+        """Optional: a verdict on how well one attempt of ``unit`` did what it asked, beyond surviving it.
+
+        Called by the executor once per attempt, after it ends, with the simulated body positions of
+        that attempt: ``body_pos`` (T, n, 24, 3), world frame, one row per control step from the
+        unit's start (the state after each step), for the n episodes that ran the attempt; ``dt`` the
+        control step (s); ``lengths`` (n,) long, how many of the T rows are episode k's own (its
+        unit ended at that step; the rows after it follow the condition's last frame, not the unit).
+        Returns one dict per episode (JSON-able numbers and strings; None: no verdict for that
+        episode), or None for none at all. The executor stores episode k's dict on its
+        :class:`~hetskills_runtime.program.executor.UnitOutcome` (``judged``) and the report
+        averages the numbers per unit. Must not touch the simulation nor draw from torch's
+        global random stream (results stay deterministic). A skill that does not override it costs
+        nothing: the executor then keeps no positions.
+        """
+        return None
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r})"

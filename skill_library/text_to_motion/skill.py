@@ -4,7 +4,10 @@
 starts the history the encoder remembers: the character's current state repeated (the executor
 keeps no state history across units). ``goal`` gives the proprioception, the embeddings and the six
 history frames; the unit has no schedule of its own and no reference to lose, so it ends by its
-Terminate predicate (``duration``, a task predicate or ``never``) or a fall.
+Terminate predicate (``duration``, a task predicate or ``never``) or a fall. Surviving it says
+nothing of whether the motion followed the prompt, so after each attempt ``judge`` scores that: the
+text match of :mod:`.text_match` (the prompt's rank among 32 captions by the shipped retrieval
+evaluator; the body prompt where arm and body differ).
 """
 
 from __future__ import annotations
@@ -80,6 +83,14 @@ class TextToMotionSkill(Skill):
         n = state.body_pos.shape[0]
         none = torch.zeros(n, dtype=torch.bool)
         return UnitStatus(schedule_complete=none, lost=none.clone())
+
+    def judge(self, unit: TextToMotionUnit, body_pos: Tensor, dt: float, lengths: Tensor) -> list[dict | None] | None:
+        """The text match of each episode's motion (:class:`.text_match.TextMatchJudge`; None without an evaluator)."""
+        if getattr(self, "_text_match", None) is None:
+            from .text_match import TextMatchJudge
+
+            self._text_match = TextMatchJudge()  # the evaluator and the distractors' embeddings, loaded once
+        return self._text_match.judge(unit.condition.body, body_pos, dt, lengths)
 
     def evaluation(self):
         from . import eval as evaluation
