@@ -169,20 +169,3 @@ def test_the_residual_ablation_lets_the_student_see_the_reference_future(library
     moved = {**obs, "privileged": obs["privileged"] + 1.0}
     assert not torch.equal(stage.policy.encoder(moved)["arm"], z["arm"])
 
-
-def test_the_teacher_tracked_filter_keeps_the_clips_the_teacher_tracked_and_names_a_stale_file(tmp_path):
-    import json
-
-    from training.stages.text_to_motion import tracked_clip_ids
-
-    results = tmp_path / "teacher_train.json"
-    results.write_text(json.dumps({"clips": [{"clip_id": "walk", "success": True}, {"clip_id": "fall", "success": False},
-                                             {"clip_id": "sit", "success": True}]}))
-    assert tracked_clip_ids(["walk", "fall", "sit"], results) == ["walk", "sit"]
-    with pytest.raises(ValueError, match=r"teacher_train.json has no result for 1 of the 2 clips \(e.g. dance\)"):
-        tracked_clip_ids(["walk", "dance"], results)
-    with pytest.raises(ValueError, match="tracked none of the 1 clips"):
-        tracked_clip_ids(["fall"], results)
-    (tmp_path / "broken.json").write_text("{")
-    with pytest.raises(ValueError, match="broken.json is not a readable tracking evaluation"):
-        tracked_clip_ids(["walk"], tmp_path / "broken.json")

@@ -2,6 +2,7 @@
 # time offset -> z_a, z_b) distilled (DAgger) from the shipped tracker, over the frozen shared decoder,
 # on the library's train split. The paper's prior: two part-wise Transformers (256-d tokens: the state,
 # the keyframe, 3 history frames from a 30-step window); loss ||a - a_hat||_2 + L_mr + L_ar; Adam 2e-5.
+data: {teacher_tracked: docs/results/broad/shipped_train_2step.json}  # the train clips the teacher tracks (training/stages/teacher_data.py)
 env: {num_envs: 128}
 task: {rsi_probability: 0.8, future_frames: 2, min_offset: 5, max_offset: 30, history_window: 30, history_frames: 3}
 model:

@@ -1,6 +1,7 @@
 # Stage 3 on a 2-core CPU: the VR tracking skill (head and hands of the next frame -> z_a, z_b) distilled
 # (DAgger) from the shipped tracker, over the frozen shared decoder, on the library's train split.
 # The paper's prior: a four-layer MLP, 1024 hidden units; loss ||a - a_hat||_2 + L_mr (no L_ar); Adam 2e-5.
+data: {teacher_tracked: docs/results/broad/shipped_train_2step.json}  # the train clips the teacher tracks (training/stages/teacher_data.py)
 env: {num_envs: 128}
 task: {rsi_probability: 0.8, future_frames: 2}   # future_frames: the tracker's K (the teacher's goal)
 model:

@@ -35,7 +35,7 @@ from skill_library.inbetweening.task import InbetweeningTaskConfig, make_inbetwe
 from ..algorithms.distill import Distill, DistillConfig
 from ..runner import OnPolicyRunner, RunnerConfig, rank_world
 from .text_to_motion import teacher_view
-from .tracking import DataConfig
+from .teacher_data import DistilledData, distilled_library
 from .vr_tracking import VRTrackingStage
 
 
@@ -48,7 +48,7 @@ class InbetweeningModelConfig:
 class InbetweeningTrainConfig:
     seed: int = 0
     skills: str = ""  # folder with the frozen shared_decoder and tracking teacher; empty = the registry's root
-    data: DataConfig = field(default_factory=DataConfig)
+    data: DistilledData = field(default_factory=DistilledData)
     env: EnvConfig = field(default_factory=lambda: EnvConfig(num_envs=64))
     task: InbetweeningTaskConfig = field(default_factory=InbetweeningTaskConfig)
     model: InbetweeningModelConfig = field(default_factory=InbetweeningModelConfig)
@@ -111,7 +111,4 @@ class InbetweeningStage:
 
 
 def _library(cfg: InbetweeningTrainConfig) -> MotionLibrary:
-    from hetskills_runtime.motion.build import default_library_dir
-
-    return MotionLibrary(cfg.data.library or default_library_dir(), split=cfg.data.split,
-                         contact_window=cfg.task.reward.contact_window, exclude_content=cfg.data.exclude_content)
+    return distilled_library(cfg.data, cfg.task.reward.contact_window)

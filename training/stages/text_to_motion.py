@@ -25,6 +25,7 @@ from skill_library.text_to_motion.task import CaptionEmbeddings, TextToMotionTas
 
 from ..algorithms.distill import Distill, DistillConfig
 from ..runner import OnPolicyRunner, RunnerConfig, rank_world
+from .teacher_data import tracked_clip_ids
 
 
 @dataclass
@@ -34,10 +35,7 @@ class CaptionedClips:
     min_seconds: float = 2.0  # the paper drops clips shorter than 2 s or longer than 9 s for this stage
     max_seconds: float = 9.0
     text_cache: str = ""  # caption embeddings, computed once; empty: text_embeddings.safetensors in the library folder
-    # A tracking evaluation's JSON (`hetskills eval tracking --split train --json`) of the teacher: train only on
-    # the clips it tracked there. DAgger's labels are only as good as the teacher; on a clip it cannot track
-    # from the first frame they lead off the clip, and the episode ends within a second. Empty: every clip.
-    teacher_tracked: str = ""
+    teacher_tracked: str = ""  # the teacher's tracking evaluation: train on the clips it tracks (training/stages/teacher_data.py)
 
 
 @dataclass
@@ -67,25 +65,6 @@ def captioned_clip_ids(folder: Path, split: str, min_seconds: float, max_seconds
     if not ids:
         raise ValueError(f"{folder}: no {split} clips with captions between {min_seconds:g} and {max_seconds:g} s")
     return tracked_clip_ids(ids, teacher_tracked) if teacher_tracked else ids
-
-
-def tracked_clip_ids(ids: list[str], results: str | Path) -> list[str]:
-    """The clips of ``ids`` that a tracking evaluation's JSON (``hetskills eval tracking --json``) marks successful."""
-    import json
-
-    try:
-        rows = json.loads(Path(results).read_text())["clips"]
-        success = {row["clip_id"]: bool(row["success"]) for row in rows}
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"data.teacher_tracked: {results} is not a readable tracking evaluation (`hetskills eval tracking --json`): {exc}") from exc
-    missing = [i for i in ids if i not in success]
-    if missing:
-        raise ValueError(f"data.teacher_tracked: {results} has no result for {len(missing)} of the {len(ids)} clips (e.g. {missing[0]}); "
-                         "evaluate the teacher on this library's split again")
-    kept = [i for i in ids if success[i]]
-    if not kept:
-        raise ValueError(f"data.teacher_tracked: the teacher tracked none of the {len(ids)} clips in {results}")
-    return kept
 
 
 def teacher_view(obs: Observation) -> Observation:

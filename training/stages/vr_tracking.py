@@ -32,7 +32,7 @@ from skill_library.vr_tracking.task import VRTrackingTaskConfig, make_vr_env
 from ..algorithms.distill import Distill, DistillConfig
 from ..runner import OnPolicyRunner, RunnerConfig, rank_world
 from .text_to_motion import TextToMotionStage, teacher_view
-from .tracking import DataConfig
+from .teacher_data import DistilledData, distilled_library
 
 
 @dataclass
@@ -44,7 +44,7 @@ class VRTrackingModelConfig:
 class VRTrackingTrainConfig:
     seed: int = 0
     skills: str = ""  # folder with the frozen shared_decoder and tracking teacher; empty = the registry's root
-    data: DataConfig = field(default_factory=DataConfig)
+    data: DistilledData = field(default_factory=DistilledData)
     env: EnvConfig = field(default_factory=lambda: EnvConfig(num_envs=64))
     task: VRTrackingTaskConfig = field(default_factory=VRTrackingTaskConfig)
     model: VRTrackingModelConfig = field(default_factory=VRTrackingModelConfig)
@@ -77,10 +77,7 @@ class VRTrackingStage:
             raise ValueError(f"task.future_frames ({cfg.task.future_frames}) != the tracker's future_frames "
                              f"({self.teacher.encoder.config.future_frames}): the teacher reads that many frames")
         if library is None:
-            from hetskills_runtime.motion.build import default_library_dir
-
-            library = MotionLibrary(cfg.data.library or default_library_dir(), split=cfg.data.split,
-                                    contact_window=cfg.task.reward.contact_window, exclude_content=cfg.data.exclude_content)
+            library = distilled_library(cfg.data, cfg.task.reward.contact_window)
         self.library = library
         self.env = make_vr_env(library, cfg.env, cfg.task, seed=cfg.seed + 1000 * rank)
         self.policy = VRTrackingPolicy(VRTrackingEncoder(enc), decoder)
