@@ -1,4 +1,4 @@
-"""``hetskills eval downstream`` on untrained exported stage-4 checkpoints: the report's fields, success by each task's
+"""``hetskills eval task`` on untrained exported stage-4 checkpoints: the report's fields, success by each task's
 rule (a knocked-down strike target, a followed zero-length path), the gate weights and their heatmap, and
 ``scripts/plot_curves.py`` on a small metrics.jsonl."""
 
@@ -57,7 +57,7 @@ def test_the_command_reports_on_an_untrained_strike_checkpoint_and_draws_the_gat
     from hetskills_runtime.cli import app
 
     out, png = tmp_path / "strike.json", tmp_path / "gates.png"
-    res = CliRunner().invoke(app, ["eval", "downstream", "--skill", "strike", "--episodes", "3", "--num-envs", "2", "--max-seconds", "0.4",
+    res = CliRunner().invoke(app, ["eval", "task", "strike", "--episodes", "3", "--num-envs", "2", "--max-seconds", "0.4",
                                    "--skills", str(skills), "--json", str(out), "--gates", str(png)])
     assert res.exit_code == 0, res.output
     assert "success rate" in res.output and "mean episode reward" in res.output and "failures" in res.output
@@ -98,7 +98,7 @@ def test_the_command_renders_the_first_episodes_as_a_grid_video(skills, tmp_path
     from hetskills_runtime.record.replay import grid_shape
 
     out, mp4 = tmp_path / "strike.json", tmp_path / "strike.mp4"
-    res = CliRunner().invoke(app, ["eval", "downstream", "--skill", "strike", "--episodes", "3", "--num-envs", "2", "--max-seconds", "0.3",
+    res = CliRunner().invoke(app, ["eval", "task", "strike", "--episodes", "3", "--num-envs", "2", "--max-seconds", "0.3",
                                    "--skills", str(skills), "--json", str(out), "--video", str(mp4), "--video-episodes", "2"])
     assert res.exit_code == 0, res.output
     assert f"wrote {mp4} (2 episodes" in res.output.replace("\n", "")
@@ -251,3 +251,13 @@ def test_plot_curves_draws_reward_against_samples(tmp_path):
     colours = {c for _, c in img.getcolors(1 << 20)}
     assert plot_curves.COLOURS[0] in colours and plot_curves.COLOURS[1] in colours  # both runs' lines (and legend)
     assert plot_curves.nice_ticks(0, 4096)[-1] >= 4096 and plot_curves.tick_label(2_500_000) == "2.5M"
+
+
+def test_eval_task_names_the_tasks_it_knows():
+    from typer.testing import CliRunner
+
+    from hetskills_runtime.cli import app
+
+    res = CliRunner().invoke(app, ["eval", "task", "dance"])
+    assert res.exit_code == 2
+    assert "NAME must be one of path_follow, strike, pick_up, carry_to, put_down, got 'dance'" in res.output

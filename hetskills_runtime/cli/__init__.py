@@ -6,7 +6,7 @@ sim.py      ``sim hold``: simulation checks
 tracking.py ``eval tracking`` and ``track``: evaluate and watch a tracking policy
 text_to_motion.py ``eval t2m`` and ``t2m``: evaluate the text-to-motion skill, render one prompt
 vr_tracking.py ``eval vr``: evaluate the VR tracking skill
-downstream.py ``eval downstream``: evaluate a stage-4 downstream skill in its training task
+downstream.py ``eval task``: evaluate a stage-4 downstream skill in its training task
 programs.py ``schema``, ``validate``, ``plan``, ``exec``, ``render``: skill programs and their recordings
 demo.py     ``demo``: the main job on the embedded default
 """
@@ -17,7 +17,7 @@ import os
 
 import typer
 
-from . import data, demo, downstream, programs, sim, text_to_motion, tracking, vr_tracking  # noqa: F401  (vr_tracking, downstream add `eval vr`, `eval downstream`)
+from . import data, demo, downstream, programs, sim, text_to_motion, tracking, vr_tracking  # noqa: F401  (vr_tracking, downstream add `eval vr`, `eval task`)
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 

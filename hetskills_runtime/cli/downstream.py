@@ -1,4 +1,4 @@
-"""``hetskills eval downstream``: evaluate a stage-4 downstream skill in its own training task.
+"""``hetskills eval task NAME``: evaluate a stage-4 downstream skill in its own training task.
 
 The runtime never imports the skill library by name: the registered skill hands over its evaluation module
 (``skill.evaluation()``, as the text-to-motion and VR skills do).
@@ -24,9 +24,9 @@ def downstream_evaluation(skill: str):
     return get(skill).evaluation()
 
 
-@eval_app.command("downstream")
-def eval_downstream(
-    skill: str = typer.Option(..., "--skill", help="path_follow, strike, pick_up, carry_to or put_down"),
+@eval_app.command("task")
+def eval_task(
+    skill: str = typer.Argument(..., metavar="NAME", help="path_follow, strike, pick_up, carry_to or put_down"),
     episodes: int = typer.Option(32, "--episodes", min=1, help="episodes to run"),
     seed: int = typer.Option(0, "--seed", help="the env's seed (episode draws)"),
     num_envs: int = typer.Option(32, "--num-envs", min=1, help="episodes run in parallel"),
@@ -49,7 +49,7 @@ def eval_downstream(
     from ..skills import CheckpointError
 
     if skill not in DOWNSTREAM_SKILLS:
-        fail(f"--skill must be one of {', '.join(DOWNSTREAM_SKILLS)}, got '{skill}'")
+        fail(f"NAME must be one of {', '.join(DOWNSTREAM_SKILLS)}, got '{skill}'")
     if video is not None and video.suffix.lower() != ".mp4":
         fail(f"--video must name an .mp4 file, got '{video}'")
     try:
