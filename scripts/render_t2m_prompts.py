@@ -5,7 +5,8 @@ run, wave both hands, sit down, punch) and the instruction sets of the downstrea
 strike, pick and place; skill_library's PATH_FOLLOW_PROMPTS, STRIKE_PROMPTS and the pick-place arm and
 body prompts). Each runs as ``hetskills t2m PROMPT --seconds S --out OUT/<slug>.mp4`` (a one-unit
 program from the neutral standing pose); its contact sheet goes to SHEETS/<slug>.png and every
-outcome to OUT/prompts.json (the unit's end: ``duration`` when it stood the whole time).
+outcome to OUT/prompts.json and OUT/prompts.md (the unit's end: ``duration`` when it stood the whole
+time; the text match: the prompt's rank among 32 captions by the retrieval evaluator, 1 = best).
 
     python scripts/render_t2m_prompts.py --skills DIR [--out out/t2m_prompts] [--sheets docs/media/t2m] [--seconds 6]
 """
@@ -55,7 +56,20 @@ def render(prompt: str, skills: Path, out: Path, seconds: float) -> dict:
         return {"prompt": prompt, "error": (run.stderr or run.stdout).strip().splitlines()[-1:]}
     results = json.loads((video.with_suffix("") / "results.json").read_text())
     unit = results["episodes_detail"][0]["units"][0]
-    return {"prompt": prompt, "video": str(video), "ended_by": unit["ended_by"], "seconds": unit["seconds"]}
+    judged = unit.get("judged") or {}
+    return {"prompt": prompt, "video": str(video), "ended_by": unit["ended_by"], "seconds": unit["seconds"],
+            "text_rank": judged.get("text_rank"), "text_candidates": judged.get("text_candidates")}
+
+
+def markdown(rows: list[dict]) -> str:
+    lines = ["| prompt | ended by | text match rank | contact sheet |", "|---|---|---|---|"]
+    for row in rows:
+        if "error" in row:
+            lines.append(f"| {row['prompt']} | error: {' '.join(row['error'])} | | |")
+            continue
+        rank = f"{row['text_rank']}/{row['text_candidates']}" if row.get("text_rank") is not None else "-"
+        lines.append(f"| {row['prompt']} | {row['ended_by']} at {row['seconds']:.1f} s | {rank} | `{row.get('sheet', '')}` |")
+    return "\n".join(lines) + "\n"
 
 
 def main() -> None:
@@ -78,7 +92,8 @@ def main() -> None:
         rows.append(row)
         print(json.dumps(row), flush=True)
     (args.out / "prompts.json").write_text(json.dumps(rows, indent=1))
-    print(f"wrote {args.out / 'prompts.json'}")
+    (args.out / "prompts.md").write_text(markdown(rows))
+    print(f"wrote {args.out / 'prompts.json'} and prompts.md")
 
 
 if __name__ == "__main__":
