@@ -23,7 +23,7 @@ __all__ = [
 
 class _ClipSource(_Model):
     clip: Optional[Text] = Field(None, description="Id of a clip of the motion library (see `hetskills data list`).")
-    file: Optional[Text] = Field(None, description="A motion clip file (.npz MotionClip or .bvh), relative to the program file.")
+    file: Optional[Text] = Field(None, description="A file instead of a library clip, relative to the program file: for vr_tracking a recorded head/hands .csv or .npz (docs/skills.md); other skills read library clips only.")
 
     @model_validator(mode="after")
     def _one_source(self):
