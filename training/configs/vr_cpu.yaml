@@ -7,4 +7,5 @@ task: {rsi_probability: 0.8, future_frames: 2}   # future_frames: the tracker's 
 model:
   encoder: {num_parts: 2, latent_dim: 64, hidden: [1024, 1024, 1024]}
 algorithm: {steps_per_env: 32, epochs: 2, minibatches: 4, lr: 2.0e-5, lambda_mr: 1.0e-3, lambda_ar: 0.0}
-runner: {iterations: 100000, checkpoint_minutes: 5, update_threads: 1, out: runs/vr_tracking}  # one update thread: two beside another job on the 2 cores were 5-10x slower (docs/text_to_motion.md)
+runner: {iterations: 100000, checkpoint_minutes: 5, update_threads: 1, out: runs/vr_tracking,
+         resume_from: training/checkpoints/vr_cpu.pt}  # the committed resume point, when runs/vr_tracking has none; one update thread: two beside another job on the 2 cores were 5-10x slower (docs/text_to_motion.md)
