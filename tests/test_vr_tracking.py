@@ -252,7 +252,7 @@ def test_the_command_line_trains_and_exports_a_checkpoint_the_registry_loads(vr_
     from hetskills_runtime.skills import load_skill
     from training.train_vr import main
 
-    sets = [f"{k}={v}" for k, v in {**TINY, "skills": vr_registered, "data.library": tmp_path / "lib", "data.teacher_tracked": "",
+    sets = [f"{k}={v}" for k, v in {**TINY, "skills": vr_registered, "data.library": tmp_path / "lib", "data.teacher_tracked": "", "runner.resume_from": "",
                                     "runner.out": tmp_path / "run"}.items()]
     code = main(["--config", "training/configs/vr_cpu.yaml", *(a for s in sets for a in ("--set", s)), "--iterations", "1",
                  "--export", str(tmp_path / "out")])
