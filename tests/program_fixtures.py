@@ -37,3 +37,17 @@ def export_untrained_tracking(folder: Path, seed: int | None = None) -> Path:
     export_tracking(folder, TrackingEncoder(TrackingEncoderConfig(hidden=[32])),
                     SharedDecoder(DecoderConfig(state_hidden=[32], controller_hidden=[32])), {"data": {}, "training": {}})
     return folder
+
+
+def export_untrained_t2m(folder: Path, seed: int | None = None) -> Path:
+    """``export_untrained_tracking`` plus a tiny, freshly initialised text-to-motion skill over the same decoder."""
+    from hetskills_runtime.skills import load_decoder, save_module
+    from skill_library.text_to_motion.encoder import TextToMotionEncoder, TextToMotionEncoderConfig
+
+    skills = export_untrained_tracking(folder, seed=seed)
+    _, decoder_manifest = load_decoder(skills)
+    config = TextToMotionEncoderConfig(token_dim=16, heads=2, feedforward=16, layers=1)
+    save_module(skills / "text_to_motion", TextToMotionEncoder(config),
+                {"name": "text_to_motion", "kind": "skill", "condition": "text_to_motion", "config": config.to_dict(),
+                 "decoder_fingerprint": decoder_manifest["fingerprint"]})
+    return skills

@@ -2,7 +2,7 @@
 
 import json
 
-from program_fixtures import export_untrained_tracking, write_standing_library
+from program_fixtures import export_untrained_t2m, write_standing_library
 from typer.testing import CliRunner
 
 from hetskills_runtime.cli import app
@@ -11,26 +11,13 @@ from hetskills_runtime.motion.library import Manifest
 runner = CliRunner()
 
 
-def _skills_with_untrained_t2m(folder):
-    from hetskills_runtime.skills import load_decoder, save_module
-    from skill_library.text_to_motion.encoder import TextToMotionEncoder, TextToMotionEncoderConfig
-
-    skills = export_untrained_tracking(folder)
-    _, decoder_manifest = load_decoder(skills)
-    config = TextToMotionEncoderConfig(token_dim=16, heads=2, feedforward=16, layers=1)
-    save_module(skills / "text_to_motion", TextToMotionEncoder(config),
-                {"name": "text_to_motion", "kind": "skill", "condition": "text_to_motion", "config": config.to_dict(),
-                 "decoder_fingerprint": decoder_manifest["fingerprint"]})
-    return skills
-
-
 def test_eval_t2m_records_the_success_table_in_the_skill_manifest(tmp_path):
     library = write_standing_library(tmp_path / "library", ["stand_a", "stand_b"], frames=61)
     manifest = Manifest.read(library)
     for entry, caption in zip(manifest.clips, ["a person stands still", "a man stands"]):
         entry.split, entry.captions = "test", [caption]
     manifest.write(library)
-    skills = _skills_with_untrained_t2m(tmp_path / "skills")
+    skills = export_untrained_t2m(tmp_path / "skills")
 
     result = runner.invoke(app, ["eval", "t2m", "--split", "test", "--skills", str(skills), "--library", str(library), "--record",
                                  "--json", str(tmp_path / "t2m.json")])

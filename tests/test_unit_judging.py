@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from program_fixtures import export_untrained_tracking, write_standing_library
+from program_fixtures import export_untrained_t2m, export_untrained_tracking, write_standing_library
 
 from hetskills_runtime import skills
 from hetskills_runtime.program.compile import compile_program
@@ -91,21 +91,8 @@ def test_a_skill_without_the_hook_keeps_no_positions(plan, tmp_path):
     assert all("judged" not in a for o in outcomes for a in o.attempt_log)
 
 
-def _text_unit_skills(tmp_path):
-    from hetskills_runtime.skills import load_decoder, save_module
-    from skill_library.text_to_motion.encoder import TextToMotionEncoder, TextToMotionEncoderConfig
-
-    folder = export_untrained_tracking(tmp_path / "skills", seed=0)
-    _, decoder_manifest = load_decoder(folder)
-    config = TextToMotionEncoderConfig(token_dim=16, heads=2, feedforward=16, layers=1)
-    save_module(folder / "text_to_motion", TextToMotionEncoder(config),
-                {"name": "text_to_motion", "kind": "skill", "condition": "text_to_motion", "config": config.to_dict(),
-                 "decoder_fingerprint": decoder_manifest["fingerprint"]})
-    return folder
-
-
 def test_text_to_motion_units_get_a_text_match_in_results_and_the_table(tmp_path):
-    folder = _text_unit_skills(tmp_path)
+    folder = export_untrained_t2m(tmp_path / "skills", seed=0)
     (tmp_path / "p.yaml").write_text(
         "name: t2m\nunits:\n"
         "  - {name: wave, skill: text_to_motion, condition: {arm_prompt: a person waves both hands, body_prompt: a person stands still},"
