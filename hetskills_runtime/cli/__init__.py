@@ -5,7 +5,7 @@ data.py     ``data build|check|list|caption|render``: the motion library
 sim.py      ``sim hold``: simulation checks
 tracking.py ``eval tracking`` and ``track``: evaluate and watch a tracking policy
 text_to_motion.py ``eval t2m`` and ``t2m``: evaluate the text-to-motion skill, render one prompt
-vr_tracking.py ``eval vr``: evaluate the VR tracking skill
+motion_completion.py ``eval vr|inbetween|hsi``, ``vr``, ``inbetween``: evaluate and watch the stage-3 skills
 downstream.py ``eval task``: evaluate a stage-4 downstream skill in its training task
 programs.py ``schema``, ``validate``, ``plan``, ``exec``, ``render``: skill programs and their recordings
 demo.py     ``demo``: the main job on the embedded default
@@ -17,7 +17,7 @@ import os
 
 import typer
 
-from . import data, demo, downstream, programs, sim, text_to_motion, tracking, vr_tracking  # noqa: F401  (vr_tracking, downstream add `eval vr`, `eval task`)
+from . import data, demo, downstream, motion_completion, programs, sim, text_to_motion, tracking  # noqa: F401  (motion_completion, downstream add `eval vr|inbetween|hsi`, `eval task`)
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -26,6 +26,8 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, help="HetSkills: c
 app.command("demo")(demo.demo)
 app.command("track")(tracking.track)
 app.command("t2m")(text_to_motion.t2m)
+app.command("vr")(motion_completion.vr)
+app.command("inbetween")(motion_completion.inbetween)
 app.command("render")(programs.render)
 app.command("schema")(programs.schema)
 app.command("validate")(programs.validate)

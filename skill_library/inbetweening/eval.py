@@ -19,6 +19,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from hetskills_runtime.constants import FAILURE_DISTANCE
@@ -26,7 +27,7 @@ from hetskills_runtime.env.batched import EnvConfig
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.sim.model import SimConfig
 from skill_library.evaluation import ClipSetEval, clip_batches, control_steps, distilled_policy, evaluating, weighted_mean
-from skill_library.tracking.eval import _act
+from skill_library.tracking.eval import _act, _qpos
 from skill_library.tracking.task import tracking_error_parts
 
 from .task import InbetweeningTaskConfig, make_inbetweening_env
@@ -116,3 +117,33 @@ def policy_from_skills(root=None):
     from .policy import InbetweeningPolicy
 
     return distilled_policy("inbetweening", InbetweeningPolicy, root)
+
+
+@torch.no_grad()
+def play_clip(policy, library: MotionLibrary, clip_id: str, *, interval: int = KEYFRAME_INTERVAL, seconds: float | None = None,
+              backend: str = "mujoco", sim: SimConfig | None = None) -> dict[str, np.ndarray]:
+    """One clip to its keyframes (every ``interval`` control steps from its first frame, as the evaluation), for
+    watching: per control step the simulated qpos (T, 76), the qpos of the keyframe that step heads for (T, 76),
+    the seconds left to it (T,), and at each keyframe's time its error (``keyframe_error``, (T,), NaN between
+    keyframes). Stops early at a fault."""
+    index = library.index_of(clip_id)
+    sim = sim if sim is not None else getattr(policy, "sim_config", None) or SimConfig()
+    task = InbetweeningTaskConfig(rsi_probability=0.0, termination_distance=1e9, end_at_clip_end=False, keyframe_interval=interval)
+    env = make_inbetweening_env(library, EnvConfig(num_envs=1, backend=backend, max_episode_seconds=1e9, sim=sim), task)
+    duration = float(library.durations[index]) if seconds is None else min(seconds, float(library.durations[index]))
+    out: dict[str, list] = {"sim_qpos": [], "key_qpos": [], "seconds_left": [], "keyframe_error": []}
+    with evaluating(policy, env):
+        obs = env.reset(torch.tensor([0]), {"clip": torch.tensor([index]), "time": torch.zeros(1)})
+        for _ in range(control_steps([duration], env.dt)[0]):
+            key, left = env.task.keys[0], float(env.task.offset()[0])
+            key_qpos = _qpos(key.root_pos[0], key.root_rot[0], key.hinge_pos[0])
+            obs, _, _, _, info = env.step(_act(policy, {g: v for g, v in obs.items() if g != "privileged"}, 2))
+            if bool(info["faulted"][0]):
+                break
+            r = env.readout
+            out["sim_qpos"].append(_qpos(r.body_pos[0, 0], r.body_rot[0, 0], r.hinge_pos[0]))
+            out["key_qpos"].append(key_qpos)
+            out["seconds_left"].append(max(0.0, left - env.dt))
+            out["keyframe_error"].append(float(info["keyframe_error"][0]) if bool(info["keyframe_reached"][0]) else float("nan"))
+    shapes = {"sim_qpos": (-1, 76), "key_qpos": (-1, 76), "seconds_left": (-1,), "keyframe_error": (-1,)}
+    return {k: np.asarray(v, dtype=np.float64).reshape(shapes[k]) for k, v in out.items()}

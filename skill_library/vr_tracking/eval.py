@@ -18,6 +18,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from hetskills_runtime.constants import FAILURE_DISTANCE
@@ -25,8 +26,9 @@ from hetskills_runtime.env.batched import EnvConfig
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.sim.model import SimConfig
 from skill_library.evaluation import ClipSetEval, clip_batches, control_steps, distilled_policy, evaluating, weighted_mean
-from skill_library.tracking.eval import _act
+from skill_library.tracking.eval import _act, _qpos
 
+from .goal import TRACKED
 from .task import VRTrackingTaskConfig, make_vr_env
 
 
@@ -113,3 +115,31 @@ def policy_from_skills(root=None):
     from .policy import VRTrackingPolicy
 
     return distilled_policy("vr_tracking", VRTrackingPolicy, root)
+
+
+@torch.no_grad()
+def follow_clip(policy, library: MotionLibrary, clip_id: str, *, seconds: float | None = None, backend: str = "mujoco",
+                sim: SimConfig | None = None) -> dict[str, np.ndarray]:
+    """One clip's head and hands from its first frame, for watching: per control step the simulated qpos (T, 76),
+    the reference's (T, 76), the three tracked targets' positions (T, 3, 3; Head, L_Hand, R_Hand), and the
+    tracked points' mean error and the mean body error (T,) in metres. Stops early at a fault."""
+    index = library.index_of(clip_id)
+    sim = sim if sim is not None else getattr(policy, "sim_config", None) or SimConfig()
+    task = VRTrackingTaskConfig(rsi_probability=0.0, termination_distance=1e9, end_at_clip_end=False)
+    env = make_vr_env(library, EnvConfig(num_envs=1, backend=backend, max_episode_seconds=1e9, sim=sim), task)
+    duration = float(library.durations[index]) if seconds is None else min(seconds, float(library.durations[index]))
+    out: dict[str, list] = {"sim_qpos": [], "ref_qpos": [], "targets": [], "tracked_error": [], "body_error": []}
+    with evaluating(policy, env):
+        obs = env.reset(torch.tensor([0]), {"clip": torch.tensor([index]), "time": torch.zeros(1)})
+        for _ in range(control_steps([duration], env.dt)[0]):
+            obs, _, _, _, info = env.step(_act(policy, {g: v for g, v in obs.items() if g != "privileged"}, 2))
+            if bool(info["faulted"][0]):
+                break
+            r, ref = env.readout, env.task.reference()
+            out["sim_qpos"].append(_qpos(r.body_pos[0, 0], r.body_rot[0, 0], r.hinge_pos[0]))
+            out["ref_qpos"].append(_qpos(ref.root_pos[0], ref.root_rot[0], ref.hinge_pos[0]))
+            out["targets"].append(ref.body_pos[0, TRACKED].double().numpy())
+            out["tracked_error"].append(float(info["tracked_error"][0]))
+            out["body_error"].append(float(info["mean_body_error"][0]))
+    shapes = {"sim_qpos": (-1, 76), "ref_qpos": (-1, 76), "targets": (-1, 3, 3), "tracked_error": (-1,), "body_error": (-1,)}
+    return {k: np.asarray(v, dtype=np.float64).reshape(shapes[k]) for k, v in out.items()}
