@@ -6,6 +6,7 @@ sim.py      ``sim hold``: simulation checks
 tracking.py ``eval tracking`` and ``track``: evaluate and watch a tracking policy
 text_to_motion.py ``eval t2m`` and ``t2m``: evaluate the text-to-motion skill, render one prompt
 motion_completion.py ``eval vr|inbetween|hsi``, ``vr``, ``inbetween``: evaluate and watch the stage-3 skills
+lafan.py    ``eval lafan``: the LAFAN1 in-betweening benchmark
 downstream.py ``eval task``: evaluate a stage-4 downstream skill in its training task
 programs.py ``schema``, ``validate``, ``plan``, ``exec``, ``render``: skill programs and their recordings
 demo.py     ``demo``: the main job on the embedded default
@@ -17,7 +18,7 @@ import os
 
 import typer
 
-from . import data, demo, downstream, motion_completion, programs, sim, text_to_motion, tracking  # noqa: F401  (motion_completion, downstream add `eval vr|inbetween|hsi`, `eval task`)
+from . import data, demo, downstream, lafan, motion_completion, programs, sim, text_to_motion, tracking  # noqa: F401  (they add `eval lafan|vr|inbetween|hsi|task`)
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 

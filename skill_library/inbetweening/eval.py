@@ -30,9 +30,11 @@ from skill_library.evaluation import ClipSetEval, clip_batches, control_steps, d
 from skill_library.tracking.eval import _act, _qpos
 from skill_library.tracking.task import tracking_error_parts
 
+from . import lafan_benchmark
 from .task import InbetweeningTaskConfig, make_inbetweening_env
 
 KEYFRAME_INTERVAL = 30  # control steps between evaluation keyframes
+run_lafan_benchmark = lafan_benchmark.run_benchmark  # the LAFAN1 benchmark, for `hetskills eval lafan` (see that module)
 
 
 @dataclass

@@ -115,7 +115,7 @@ class InbetweeningSkill(Skill):
 
     # -- training and evaluation (the runtime CLI reaches them through the registry) ------------
     def evaluation(self):
-        """The evaluation module: ``evaluate_inbetweening``, ``policy_from_skills``."""
+        """The evaluation module: ``evaluate_inbetweening``, ``policy_from_skills``, ``run_lafan_benchmark``."""
         from . import eval as evaluation
 
         return evaluation
