@@ -17,6 +17,7 @@ from hetskills_runtime.sim.observations import GOAL_FRAME_DIM, PROPRIO_DIM
 from skill_library.inbetweening.encoder import InbetweeningEncoder
 from skill_library.inbetweening.goal import keyframe_goal
 from skill_library.scene_interaction.encoder import SceneInteractionEncoder, SceneInteractionEncoderConfig
+from skill_library.scene_interaction.goal import SCENE_GOAL_DIM, scene_goal, seat_goal
 from skill_library.scene_interaction.task import (
     HSI_SCALES, SceneInteractionTask, SceneInteractionTaskConfig, interaction_library, make_scene_interaction_env,
 )
@@ -62,12 +63,12 @@ def test_the_task_keeps_the_tracking_terms_but_rh_and_contact_and_places_the_cli
     assert HSI_SCALES == {**DEFAULT_SCALES, "rh": 0.0, "contact": 0.0}
     cfg = SceneInteractionTaskConfig()
     assert cfg.reward.scales == HSI_SCALES and (cfg.min_offset, cfg.max_offset, cfg.termination_distance) == (5, 30, 0.5)
-    env = make_scene_interaction_env(library, EnvConfig(num_envs=2))
+    env = make_scene_interaction_env(library, EnvConfig(num_envs=2), SceneInteractionTaskConfig(random_seat_probability=0.0))
     obs = env.reset(None, {"clip": torch.tensor([0, 1]), "time": torch.tensor([0.0, 0.2])})
-    assert obs.sizes() == {"proprioception": PROPRIO_DIM, "goal": 433, "memory": 3 * PROPRIO_DIM, "privileged": 2 * GOAL_FRAME_DIM,
+    assert obs.sizes() == {"proprioception": PROPRIO_DIM, "goal": 439, "memory": 3 * PROPRIO_DIM, "privileged": 2 * GOAL_FRAME_DIM,
                            "history": 69}
     task = env.task
-    torch.testing.assert_close(obs["goal"], keyframe_goal(env.readout, task.keys[0], task.offset()))
+    torch.testing.assert_close(obs["goal"][:, :433], keyframe_goal(env.readout, task.keys[0], task.offset()))
     assert task.furniture.names == ["clip_chair0"]
     k = env.model.mocap_index("clip_chair0")
     m = env.model.mj
@@ -194,12 +195,15 @@ def test_a_scene_interaction_unit_sits_on_the_programs_chair_in_the_executor(hsi
     expect = torch.tensor([1.0 + c * local[0] - s * local[1], 2.0 + s * local[0] + c * local[1], 0.56 + 0.05])
     torch.testing.assert_close(sit.root_pos, expect.expand(2, 3), atol=1e-5, rtol=0)
     torch.testing.assert_close(R.heading_angle(sit.root_rot), torch.full((2,), 0.5), atol=1e-5, rtol=0)
-    assert float(turn.root_pos[0, 2]) == pytest.approx(0.95 + 0.05, abs=1e-5)  # stood in front: frame 0 (0.5 s before frame 10)
+    # stood in front: frame 0 (0.5 s before frame 10), raised by the training task's share there: 10 of the ramp's 15 frames away
+    assert float(turn.root_pos[0, 2]) == pytest.approx(0.95 + 0.05 * (1 - 10 / 15), abs=1e-5)
     # A clip frame placed by offset (object frame) and heading (relative to the object's forward).
     torch.testing.assert_close(frame.root_pos, torch.tensor([1.0 + 0.1 * c, 2.0 + 0.1 * s, 0.6]).expand(2, 3), atol=1e-5, rtol=0)
     torch.testing.assert_close(torch.cos(R.heading_angle(frame.root_rot) - (0.5 + 3.14159)), torch.ones(2), atol=1e-5, rtol=0)
     inputs = skill.goal(state, schedule, 0.0)
-    torch.testing.assert_close(inputs["goal"], keyframe_goal(state, turn, torch.full((2,), 0.2)))
+    torch.testing.assert_close(inputs["goal"][:, :433], keyframe_goal(state, turn, torch.full((2,), 0.2)))
+    torch.testing.assert_close(inputs["goal"][:, 433:], seat_goal(state.body_pos[:, 0], state.body_rot[:, 0],
+                                                                  torch.tensor([[1.0, 2.0, 0.45, 0.5]] * 2)))
     assert inputs["memory"].shape == (2, 3 * PROPRIO_DIM)
 
 
@@ -238,3 +242,147 @@ def test_named_poses_are_frames_around_the_seated_run_and_surfaces_are_seat_or_t
     assert surface(CLIP_CHAIR) == (0.3, 0.0, 0.4, 0.0)
     couch = {"kind": "platform", "name": "couch", "position": [1.0, 0.5, 0.0], "size": [2.0, 0.9, 0.4], "yaw": 1.0}
     assert surface(couch) == pytest.approx((1.0, 0.5, 0.4, 1.0))
+
+
+# -- the seat in the goal, seat heights, the sit evaluation ---------------------------------------
+def _turned(yaw: float, shift, pos: torch.Tensor) -> torch.Tensor:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return torch.stack([c * pos[..., 0] - s * pos[..., 1] + shift[0], s * pos[..., 0] + c * pos[..., 1] + shift[1], pos[..., 2]], -1)
+
+
+def test_the_seat_goal_is_the_seat_in_the_characters_heading_frame():
+    from hetskills_runtime.character import rotations as R
+    from skill_library.tracking.goal import yaw_quat
+
+    root, rot = torch.tensor([[0.0, 0.0, 0.9]]), torch.tensor([[1.0, 0.0, 0.0, 0.0]])  # facing +x
+    seat = torch.tensor([[1.0, 0.0, 0.45, 0.0]])  # 1 m ahead, facing +x too
+    torch.testing.assert_close(seat_goal(root, rot, seat), torch.tensor([[1.0, 0.0, 0.45 - 0.9, 1.0, 0.0, 0.45]]))
+    side = seat_goal(root, rot, torch.tensor([[0.0, 2.0, 0.5, math.pi / 2]]))  # 2 m to the left, facing left
+    torch.testing.assert_close(side, torch.tensor([[0.0, 2.0, 0.5 - 0.9, 0.0, 1.0, 0.5]]), atol=1e-6, rtol=0)
+    # A shared turn and shift of the character and the seat changes nothing.
+    gen = torch.Generator().manual_seed(3)
+    root = torch.rand(5, 3, generator=gen) + torch.tensor([0.0, 0.0, 0.5])
+    rot = R.quat_normalize(torch.randn(5, 4, generator=gen))
+    seat = torch.cat([torch.rand(5, 3, generator=gen), torch.randn(5, 1, generator=gen)], -1)
+    yaw, shift = 0.7, (2.0, -1.0)
+    moved_seat = torch.cat([_turned(yaw, shift, seat[:, :3]), seat[:, 3:] + yaw], -1)
+    moved = seat_goal(_turned(yaw, shift, root), R.quat_mul(yaw_quat(torch.full((5,), yaw)), rot), moved_seat)
+    torch.testing.assert_close(moved, seat_goal(root, rot, seat), atol=1e-5, rtol=0)
+    assert SCENE_GOAL_DIM == 439
+
+
+def up_library() -> MotionLibrary:
+    """A clip that stands (frames 0-9), sits on CLIP_CHAIR (10-39) and stands again (40-59)."""
+    clip = sitting_clip("up", frames=60)
+    clip.root_pos[40:, 2] = 0.95
+    lib = MotionLibrary.from_clips([clip])
+    lib.entries[0].scene = [CLIP_CHAIR]
+    return lib
+
+
+def test_a_drawn_seat_height_lifts_the_chair_and_the_seated_reference_only():
+    from skill_library.scene_interaction.task import seated_weight
+
+    np.testing.assert_allclose(seated_weight(np.array([0, 0, 0, 1, 1, 0, 0, 0, 0], bool), 2.0), [0, 0, 0.5, 1, 1, 0.5, 0, 0, 0])
+    lib = up_library()
+    cfg = SceneInteractionTaskConfig()
+    assert (cfg.seat_height_range, cfg.random_seat_probability) == ([0.40, 0.55], 0.8)
+    env = make_scene_interaction_env(lib, EnvConfig(num_envs=3))
+    times = torch.tensor([20.0, 56.0, 20.0], dtype=torch.float64) / 30.0  # seated; 16 frames after the seated run; seated
+    env.reset(None, {"clip": torch.zeros(3, dtype=torch.long), "time": times, "seat_height": torch.tensor([0.5, 0.5, float("nan")])})
+    task = env.task
+    torch.testing.assert_close(task.seat_delta, torch.tensor([0.1, 0.1, 0.0]))
+    torch.testing.assert_close(task.seat[:, 2], torch.tensor([0.5, 0.5, 0.4]))
+    k = env.model.mocap_index("clip_chair0")
+    m = env.model.mj
+    np.testing.assert_allclose(env.sim.controls[:, -1, m.nu + 3 * k + 2], [0.4 - 0.45 + 0.1, 0.4 - 0.45 + 0.1, 0.4 - 0.45], atol=1e-6)
+    clip = lib.state(torch.zeros(3, dtype=torch.long), times)
+    lift = task.refs[0].body_pos - clip.body_pos
+    torch.testing.assert_close(lift[0, :, 2], torch.full((24,), 0.1))  # the seated frame: raised with the chair
+    torch.testing.assert_close(lift[1:], torch.zeros(2, 24, 3))  # far from the seated run / the clip's own height: unchanged
+    torch.testing.assert_close(lift[..., :2], torch.zeros(3, 24, 2))
+    assert float(env.readout.body_pos[0, 0, 2]) == pytest.approx(0.56 + 0.1 + 0.01, abs=1e-4)  # the seated start raised too
+    w, _ = task.seat_weight(torch.zeros(3, dtype=torch.long), task.key_time)
+    key = lib.state(torch.zeros(3, dtype=torch.long), task.key_time)
+    torch.testing.assert_close(task.keys[0].body_pos[:, 0, 2] - key.body_pos[:, 0, 2], task.seat_delta * w)
+    # The ramp: 0.5 s = 15 frames after the last seated frame (39), half way at frame 46.5.
+    w, rate = task.seat_weight(torch.zeros(2, dtype=torch.long), torch.tensor([46.5, 60.0], dtype=torch.float64) / 30)
+    torch.testing.assert_close(w, torch.tensor([0.5, 0.0]))
+    torch.testing.assert_close(rate, torch.tensor([-2.0, 0.0]))
+    env.close()
+
+
+def test_the_skills_goal_in_a_program_equals_the_tasks_for_the_same_chair(library):
+    from skill_library.inbetweening.task import _proprio
+    from skill_library.scene_interaction.skill import SceneInteractionSkill, SeatSchedule, surface
+    from skill_library.text_to_motion.history import StateHistory
+    from skill_library.tracking.task import rows
+
+    env = make_scene_interaction_env(library, EnvConfig(num_envs=2), SceneInteractionTaskConfig(random_seat_probability=0.0))
+    obs = env.reset(None, {"clip": torch.tensor([0, 1]), "time": torch.tensor([0.0, 0.2])})
+    task, one = env.task, torch.tensor([1])
+    state = rows(env.readout, one)
+    schedule = SeatSchedule([rows(task.keys[0], one)], [float(task.offset()[1])], StateHistory(1, PROPRIO_DIM, 30, 3), _proprio(state),
+                            env.dt, seat=torch.tensor([surface(library.entries[1].scene[0])]))
+    goal = SceneInteractionSkill().goal(state, schedule, 0.0)["goal"]
+    torch.testing.assert_close(goal, obs["goal"][1:])
+    torch.testing.assert_close(goal, scene_goal(state, rows(task.keys[0], one), task.offset()[one], task.seat[one]))
+    env.close()
+
+
+def test_the_sit_rule_needs_a_second_on_the_seat_then_standing_without_a_fall():
+    from skill_library.scene_interaction.eval import sitting_success
+
+    dt, seat = 1 / 30, 0.45
+
+    def trace(*parts):  # (steps, pelvis height, distance to the seat centre)
+        z = np.concatenate([[h] * k for k, h, _ in parts])
+        d = np.concatenate([[r] * k for k, _, r in parts])
+        return d, z
+
+    ok = sitting_success(*trace((30, 0.95, 0.8), (36, 0.55, 0.03), (30, 0.9, 0.2)), seat, dt)
+    assert ok == {"success": True, "sat": True, "stood": True, "fell": False, "seated_seconds": pytest.approx(1.2)}
+    short = sitting_success(*trace((30, 0.95, 0.8), (24, 0.55, 0.03), (30, 0.9, 0.2)), seat, dt)
+    assert not short["success"] and not short["sat"] and short["seated_seconds"] == pytest.approx(0.8)
+    fell = sitting_success(*trace((30, 0.95, 0.8), (36, 0.55, 0.03), (10, 0.9, 0.2), (20, 0.15, 0.5)), seat, dt)
+    assert fell["sat"] and fell["stood"] and fell["fell"] and not fell["success"]
+    beside = sitting_success(*trace((30, 0.95, 0.8), (36, 0.55, 0.15), (30, 0.9, 0.2)), seat, dt)  # 15 cm off the centre
+    assert not beside["sat"]
+    stayed = sitting_success(*trace((30, 0.95, 0.8), (60, 0.55, 0.03)), seat, dt)
+    assert stayed["sat"] and not stayed["stood"] and not stayed["success"]
+    faulted = sitting_success(*trace((30, 0.95, 0.8), (36, 0.55, 0.03), (30, 0.9, 0.2)), seat, dt, np.arange(96) == 50)
+    assert faulted["fell"] and not faulted["success"]
+
+
+def test_the_sit_evaluation_runs_random_chairs_with_an_untrained_skill(hsi_registered, tmp_path):
+    from skill_library.scene_interaction.eval import SittingEval, evaluate_sitting, policy_from_skills
+
+    policy = policy_from_skills(hsi_registered)
+    result = evaluate_sitting(policy, MotionLibrary(tmp_path / "lib"), chairs=3, num_envs=2, seed=1,
+                              durations={"turn": 0.2, "sit": 0.3, "stand": 0.2}, hold=0.1)
+    assert isinstance(result, SittingEval) and len(result.clips) == 3 and [c.chair for c in result.clips] == [0, 1, 2]
+    assert all(0.40 <= c.seat_height <= 0.55 and 0.6 <= c.start_distance <= 1.0 for c in result.clips)
+    assert len({c.seat_height for c in result.clips}) == 3
+    assert all(0.0 <= getattr(result, name) <= 1.0 for name in ("success_rate", "sat_rate", "stood_rate"))
+    assert 0.0 <= result.mean_seated_s <= 0.8 + 1e-6  # at most the whole 0.8 s schedule
+    data = result.to_dict()
+    assert set(data) >= {"success_rate", "sat_rate", "stood_rate", "mean_seated_s", "height_bins", "clips"}
+    assert sum(b["episodes"] for b in data["height_bins"]) == 3 and len(data["height_bins"]) == 3
+    assert data["extra"]["schedule"] == [["turn", 0.2], ["sit", 0.3], ["sit", 0.1], ["stand", 0.2]]
+    assert "sitting: success" in result.summary()
+    json.dumps(data)
+
+
+def test_eval_hsi_sits_on_random_chairs_by_default_and_replays_clips_with_replay(hsi_registered, tmp_path):
+    from typer.testing import CliRunner
+
+    from hetskills_runtime.cli import app
+
+    base = ["eval", "hsi", "--split", "train", "--skills", str(hsi_registered), "--library", str(tmp_path / "lib"), "--num-envs", "2"]
+    result = CliRunner().invoke(app, [*base, "--chairs", "2", "--seed", "3", "--json", str(tmp_path / "sit.json")], env={"COLUMNS": "200"})
+    assert result.exit_code == 0, result.output
+    assert "sitting down on 2 random chairs" in result.output and "sitting: success" in result.output
+    rows = json.loads((tmp_path / "sit.json").read_text())
+    assert len(rows["clips"]) == 2 and rows["extra"]["seed"] == 3 and rows["extra"]["chairs"] == 2
+    replay = CliRunner().invoke(app, [*base, "--replay"], env={"COLUMNS": "200"})
+    assert replay.exit_code == 0 and "scene interaction: success" in replay.output, replay.output

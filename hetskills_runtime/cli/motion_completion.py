@@ -1,7 +1,8 @@
 """``hetskills eval vr|inbetween|hsi`` and ``hetskills vr|inbetween``: the motion-completion skills (stage 3).
 
 The evaluations follow every clip of a split (VR: its head and hands; in-betweening: a keyframe every
-second; scene interaction: the clips with furniture, to their keyframes) and print the skill's table;
+second; scene interaction: sitting down on random chairs and standing up, or with ``--replay`` the clips
+with furniture, to their keyframes) and print the skill's table;
 ``--record`` stores it in the skill's manifest (``metrics.<split>``). ``vr`` and ``inbetween`` render
 one clip: the simulated humanoid, its reference (VR) or the keyframe it heads for (in-betweening) as a
 translucent ghost, and for VR the three tracked targets as green spheres.
@@ -48,14 +49,17 @@ def _library(library: Optional[Path], split: str | None = None, clip_ids: list[s
 
 
 def _evaluate(skill: str, function: str, what: str, split: str, skills: Optional[Path], library: Optional[Path], num_envs: int,
-              json_out: Optional[Path], record: bool) -> None:
-    """Run ``<skill's evaluation>.<function>(policy, library, num_envs=)`` on a split; print, write and record its result."""
+              json_out: Optional[Path], record: bool, **options) -> None:
+    """Run ``<skill's evaluation>.<function>(policy, library, num_envs=, **options)`` on a split; print, write and record its result."""
     import json
 
     evaluation, policy = _evaluation_and_policy(skill, skills)
     lib = _library(library, split)
     console.print(what.format(n=len(lib), split=split), highlight=False)
-    result = getattr(evaluation, function)(policy, lib, num_envs=num_envs)
+    try:
+        result = getattr(evaluation, function)(policy, lib, num_envs=num_envs, **options)
+    except ValueError as exc:  # e.g. no chair clip in the split for the sit evaluation
+        fail(str(exc).splitlines()[0])
     console.print(result.summary(), highlight=False)
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
@@ -101,11 +105,20 @@ def eval_inbetween(split: str = SplitOption, skills: Optional[Path] = SkillsOpti
 
 @eval_app.command("hsi")
 def eval_hsi(split: str = SplitOption, skills: Optional[Path] = SkillsOption, library: Optional[Path] = LibraryOption,
-             num_envs: int = EnvsOption, json_out: Optional[Path] = JsonOption, record: bool = RecordOption) -> None:
-    """Play every clip of a split that has a chair or couch, its furniture in place, to its keyframes: success
-    (sat / lay with the pelvis within 10 cm of the reference's, every keyframe within 0.5 m)."""
-    _evaluate("scene_interaction", "evaluate_scene_interaction", "playing the furniture clips of {n} {split} clips", split, skills,
-              library, num_envs, json_out, record)
+             num_envs: int = EnvsOption, json_out: Optional[Path] = JsonOption, record: bool = RecordOption,
+             chairs: int = typer.Option(64, "--chairs", min=1, help="random chairs to sit on (the sit evaluation)"),
+             seed: int = typer.Option(0, "--seed", help="seed of the chairs' poses and seat heights"),
+             replay: bool = typer.Option(False, "--replay", help="replay the split's furniture clips to their keyframes instead")) -> None:
+    """Sit down on random chairs (pose and yaw uniform, seat height 0.40-0.55 m, mostly heights no clip had)
+    and stand up: success (the pelvis within 10 cm of the seat centre, above the seat, for >= 1 s, then standing,
+    no fall). The split's chair clips give the poses. ``--replay``: play every clip of a split that has a chair
+    or couch, its furniture in place, to its keyframes (sat / lay with the pelvis within 10 cm of the reference's)."""
+    if replay:
+        _evaluate("scene_interaction", "evaluate_scene_interaction", "playing the furniture clips of {n} {split} clips", split, skills,
+                  library, num_envs, json_out, record)
+        return
+    _evaluate("scene_interaction", "evaluate_sitting", f"sitting down on {chairs} random chairs (poses from the {{split}} split's "
+              "{n} clips) and standing up", split, skills, library, num_envs, json_out, record, chairs=chairs, seed=seed)
 
 
 def _render(frames, out: Path, width: int, height: int, policy, lib) -> Path:

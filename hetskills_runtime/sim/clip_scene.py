@@ -90,11 +90,16 @@ class ClipFurniture:
     def mjcf_worldbody(self) -> list[str]:
         return list(self._xml)
 
-    def place(self, sim: SimBackend, clip_of_env: Tensor, yaw: Tensor | None = None, shift: Tensor | None = None) -> None:
+    def place(self, sim: SimBackend, clip_of_env: Tensor, yaw: Tensor | None = None, shift: Tensor | None = None,
+              lift: Tensor | None = None) -> None:
         """Moves every environment's furniture to that of its clip; with ``yaw`` (N,) and ``shift`` (N, 2),
-        turned about Z and moved as the clip's reference was (a clip aligned to where an episode starts)."""
+        turned about Z and moved as the clip's reference was (a clip aligned to where an episode starts);
+        with ``lift`` (N,), each environment's chairs raised that much more (m: another seat height; couches stay)."""
         for k, name in enumerate(self.names):
             pos, rot = self.pos[clip_of_env, k], self.rot[clip_of_env, k]
+            if lift is not None and name.startswith(KINDS[0].prefix):
+                pos = pos.clone()
+                pos[:, 2] += lift.to(pos)
             if yaw is not None:
                 q = torch.stack([torch.cos(yaw / 2), torch.zeros_like(yaw), torch.zeros_like(yaw), torch.sin(yaw / 2)], -1)
                 pos = R.quat_rotate(q, pos)

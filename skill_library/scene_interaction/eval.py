@@ -1,6 +1,8 @@
-"""Evaluate the HSI skill: sat on the seat / lay on the couch, keyframe pose error.
+"""Evaluate the HSI skill: the issue's sit evaluation (:func:`evaluate_sitting`, ``hetskills eval hsi``:
+random chairs, sit down, stand up; in :mod:`.sitting`) and the clip replay (:func:`evaluate_scene_interaction`,
+``hetskills eval hsi --replay``): sat on the seat / lay on the couch, keyframe pose error.
 
-Every clip of a library that carries furniture is played from its first frame, its chair or couch
+Clip replay: every clip of a library that carries furniture is played from its first frame, its chair or couch
 in place, with the deterministic policy; its keyframes are the clip's frames every ``interval``
 (30) control steps (the HSI task with ``keyframe_interval``, as the in-betweening evaluation). Per
 clip: the reference's *interaction frames* (seated on one of its chairs,
@@ -29,7 +31,11 @@ from skill_library.inbetweening.eval import KEYFRAME_INTERVAL, InbetweenEval
 from skill_library.tracking.eval import _act, _seated_frames, _seated_result
 from skill_library.tracking.task import tracking_error_parts
 
+from .sitting import SitEpisode, SittingEval, evaluate_sitting, sitting_success
 from .task import SceneInteractionTaskConfig, furniture_clips, make_scene_interaction_env
+
+__all__ = ["InteractionEval", "SitEpisode", "SittingEval", "evaluate_scene_interaction", "evaluate_sitting", "policy_from_skills",
+           "sitting_success"]
 
 SAT_SHARE = 0.9  # of the interaction frames with the pelvis within 10 cm (the tracking evaluation's `sat`)
 
@@ -85,7 +91,8 @@ def evaluate_scene_interaction(policy, library: MotionLibrary, *, num_envs: int 
     chosen = furniture_clips(library)
     n = max(1, min(num_envs, len(chosen)))
     sim = sim if sim is not None else getattr(policy, "sim_config", None) or SimConfig()
-    task = SceneInteractionTaskConfig(rsi_probability=0.0, termination_distance=1e9, end_at_clip_end=False, keyframe_interval=interval)
+    task = SceneInteractionTaskConfig(rsi_probability=0.0, termination_distance=1e9, end_at_clip_end=False, keyframe_interval=interval,
+                                      random_seat_probability=0.0)  # the clips' own seat heights
     env = make_scene_interaction_env(library, EnvConfig(num_envs=n, backend=backend, max_episode_seconds=1e9, sim=sim), task)
     frames = control_steps(library.durations, env.dt)
     results: list[InteractionClipResult] = []

@@ -4,30 +4,34 @@
 :class:`~skill_library.inbetweening.skill.KeyframeSchedule`, whose ``goal`` and ``status`` run
 unchanged): target i is due ``duration_1 + .. + duration_i`` seconds after the unit starts, and is
 
-* a named pose (``turn``, ``sit``, ``stand``: of the first library clip with a chair; ``lie``: of
-  the first with a couch) -- a frame of that SAMP clip's reference (``sit``: the middle of its first
+* a named pose (``turn``, ``sit``, ``stand``: of the first library clip with a chair it sits on;
+  ``lie``: of the first with a couch it lies on) -- a frame of that SAMP clip's reference (``sit``: the middle of its first
   seated run; ``turn``: 0.5 s before it, stood in front of the chair; ``stand``: 0.5 s after it;
   ``lie``: the middle of the first lying run), moved with the clip's furniture onto the program's
   object: turned by the yaw difference, the clip's chair (couch) put on the object, raised by the
-  difference of the seat (top) heights;
+  difference of the seat (top) heights as the training task raises a clip for a drawn seat height
+  (a chair clip's frame by ``w`` times it: all of it seated, none 0.5 s or more from the seated run;
+  a couch's frame by all of it);
 * a clip frame (``{clip, time}``), placed by ``offset``/``heading``.
 
 ``offset`` (root position in the object's frame) and ``heading`` (root heading relative to the
-object's forward direction) move a named pose too. The clips come from the program's library, else
+object's forward direction) move a named pose too. ``goal`` is the in-betweening skill's with the
+object's seat (top) appended (:func:`.goal.scene_goal`: 439 values, as the training task gives them). The clips come from the program's library, else
 from the library folder (the program's, else the default one).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import torch
+from torch import Tensor
 
 from hetskills_runtime.character import rotations as R
 from hetskills_runtime.motion.library import Manifest, MotionLibrary, MotionState
 from hetskills_runtime.program.models import SceneInteractionUnit
-from hetskills_runtime.sim.clip_scene import KINDS
 from hetskills_runtime.sim.observations import PROPRIO_DIM, proprioception
 from skill_library.inbetweening.skill import InbetweeningSkill, KeyframeSchedule
 from skill_library.text_to_motion.history import StateHistory
@@ -35,18 +39,14 @@ from skill_library.text_to_motion.task import alignment
 from skill_library.tracking.goal import align_reference, yaw_quat
 
 from .encoder import SceneInteractionEncoder, SceneInteractionEncoderConfig
+from .goal import seat_goal, surface
+from .task import SceneInteractionTaskConfig, seated_weight
+
+__all__ = ["SceneInteractionSkill", "SeatSchedule", "pose_frame", "surface"]
 
 POSE_KIND = {"turn": "chair", "sit": "chair", "stand": "chair", "lie": "platform"}
 STEP_AWAY_SECONDS = 0.5  # turn / stand: this long before / after the seated run
-
-
-def surface(obj) -> tuple[float, float, float, float]:
-    """(x, y, surface height, yaw) of a chair (its seat) or a platform (its top), a scene object or a dict."""
-    kind = obj.get("kind") if isinstance(obj, dict) else obj.kind
-    if isinstance(obj, dict):
-        obj = next(k for k in KINDS if k.kind == kind).parse(obj)
-    x, y, z = obj.position
-    return float(x), float(y), float(z + (obj.seat_height if kind == "chair" else obj.size[2])), float(obj.yaw)
+RAMP_SECONDS = SceneInteractionTaskConfig.seat_ramp_seconds  # the seat lift's ramp, as in training
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -55,13 +55,32 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
 
 
-def pose_frame(library: MotionLibrary, index: int, pose: str) -> int:
-    """The frame of clip ``index`` that stands for the named ``pose`` (see the module doc)."""
+def _pose_mask(library: MotionLibrary, index: int, lying: bool) -> np.ndarray | None:
     from hetskills_runtime.motion.scene_fit import lying_frames
     from skill_library.tracking.eval import _seated_frames
 
+    return lying_frames(library.clips[index]) if lying else _seated_frames(library, index)
+
+
+def _lift_share(library: MotionLibrary, index: int, kind: str, frame: int) -> float:
+    """How much of a seat-height difference a chair clip's ``frame`` takes: the training task's ``w``
+    (1 seated, ramping to 0 over ``RAMP_SECONDS`` around the seated run; so ``turn`` / ``stand`` keep
+    their feet on the floor). A couch's whole height difference."""
+    if kind != "chair":
+        return 1.0
+    return float(seated_weight(_pose_mask(library, index, False), RAMP_SECONDS * float(library.fps[index]))[frame])
+
+
+def has_pose_run(library: MotionLibrary, index: int, kind: str) -> bool:
+    """Whether clip ``index`` sits on its chair (``kind`` chair) or lies on its couch (platform) in some frames."""
+    mask = _pose_mask(library, index, kind == "platform")
+    return mask is not None and bool(np.any(mask))
+
+
+def pose_frame(library: MotionLibrary, index: int, pose: str) -> int:
+    """The frame of clip ``index`` that stands for the named ``pose`` (see the module doc)."""
     clip = library.clips[index]
-    mask = lying_frames(clip) if pose == "lie" else _seated_frames(library, index)
+    mask = _pose_mask(library, index, pose == "lie")
     runs = _runs(np.asarray(mask, dtype=bool)) if mask is not None else []
     if not runs:
         raise ValueError(f"clip {library.ids[index]!r} has no {'lying' if pose == 'lie' else 'seated'} frames for the pose {pose!r}")
@@ -72,6 +91,13 @@ def pose_frame(library: MotionLibrary, index: int, pose: str) -> int:
     if pose == "stand" and b + away <= last:
         return b + away
     return before
+
+
+@dataclass
+class SeatSchedule(KeyframeSchedule):
+    """The unit's targets (a :class:`KeyframeSchedule`) and the seat they are placed on."""
+
+    seat: Tensor | None = None  # (n, 4) x, y, surface height, yaw of the object's seat (top), world frame
 
 
 class SceneInteractionSkill(InbetweeningSkill):
@@ -104,19 +130,24 @@ class SceneInteractionSkill(InbetweeningSkill):
         return self._clips[key]
 
     def _furniture_clip(self, context, kind: str) -> tuple[MotionLibrary, int]:
-        """The first clip with furniture of ``kind`` (chair / platform): the program's library's, else the folder's."""
+        """The first clip with furniture of ``kind`` (chair / platform) and a seated (lying) run: the program's
+        library's, else the folder's."""
         lib = context.library
         if lib is not None:
             for i, e in enumerate(lib.entries):
-                if any(o.get("kind") == kind for o in e.scene):
+                if any(o.get("kind") == kind for o in e.scene) and has_pose_run(lib, i, kind):
                     return lib, i
         folder = self._folder(context)
         key = (str(folder), f"<{kind}>")
         if key not in self._clips:
-            entry = next((e for e in Manifest.read(folder).clips if any(o.get("kind") == kind for o in e.scene)), None)
-            if entry is None:
-                raise ValueError(f"{folder}: no clip carries a {kind} (ClipEntry.scene); the named poses need SAMP sit / lie-down clips")
-            self._clips[key] = (MotionLibrary(folder, clip_ids=[entry.id]), 0)
+            for entry in (e for e in Manifest.read(folder).clips if any(o.get("kind") == kind for o in e.scene)):
+                one = MotionLibrary(folder, clip_ids=[entry.id])
+                if has_pose_run(one, 0, kind):
+                    self._clips[key] = (one, 0)
+                    break
+            else:
+                raise ValueError(f"{folder}: no clip carries a {kind} (ClipEntry.scene) it is {'lying' if kind == 'platform' else 'seated'} "
+                                 "on; the named poses need SAMP sit / lie-down clips")
         return self._clips[key]
 
     # -- targets -------------------------------------------------------------------------------
@@ -125,13 +156,13 @@ class SceneInteractionSkill(InbetweeningSkill):
         if isinstance(target.pose, str):
             kind = POSE_KIND[target.pose]
             lib, index = self._furniture_clip(context, kind)
-            t = pose_frame(lib, index, target.pose) / float(lib.fps[index])
-            pose = lib.state([index] * n, [t] * n)
+            frame = pose_frame(lib, index, target.pose)
+            pose = lib.state([index] * n, [frame / float(lib.fps[index])] * n)
             cx, cy, ch, cyaw = surface(next(o for o in lib.entries[index].scene if o.get("kind") == kind))
             yaw = torch.full((n,), oyaw - cyaw)
             turned = R.quat_rotate(yaw_quat(yaw), torch.tensor([[cx, cy, 0.0]]).expand(n, 3))
             placed = align_reference(pose, yaw, torch.tensor([ox, oy]) - turned[:, :2])
-            placed = _raised(placed, oh - ch)
+            placed = _raised(placed, (oh - ch) * _lift_share(lib, index, kind, frame))
         else:
             if target.pose.clip is None:
                 raise ValueError("scene_interaction clip-frame poses must name library clips; clip files are not supported by the executor")
@@ -163,11 +194,19 @@ class SceneInteractionSkill(InbetweeningSkill):
         now = proprioception(state.body_pos, state.body_rot, state.body_vel, state.body_angvel)
         history = StateHistory(n, PROPRIO_DIM, cfg.history_window, cfg.history_frames)
         history.fill_constant(torch.arange(n), now)
-        return KeyframeSchedule(keys, times, history, now, context.dt)
+        seat = torch.tensor(surface(obj), dtype=torch.float32).expand(n, 4).clone()
+        return SeatSchedule(keys, times, history, now, context.dt, seat=seat)
+
+    def goal(self, state, condition: SeatSchedule, t: float) -> dict[str, Tensor]:
+        """The in-betweening skill's inputs, the goal widened by the seat (:func:`.goal.scene_goal`'s 439 layout)."""
+        inputs = super().goal(state, condition, t)
+        seat = seat_goal(state.body_pos[:, 0], state.body_rot[:, 0], condition.seat)
+        inputs["goal"] = torch.cat([inputs["goal"], seat.to(inputs["goal"])], -1)
+        return inputs
 
     # -- training and evaluation ---------------------------------------------------------------
     def evaluation(self):
-        """The evaluation module: ``evaluate_scene_interaction``, ``policy_from_skills``."""
+        """The evaluation module: ``evaluate_sitting`` (random chairs), ``evaluate_scene_interaction`` (clip replay), ``policy_from_skills``."""
         from . import eval as evaluation
 
         return evaluation

@@ -4,7 +4,9 @@ The policy (the in-betweening encoder, two part-wise Transformers, under the con
 ``scene_interaction``, over the frozen shared decoder) sees the proprioception, the previous
 action, three history frames from a 30-step window and the next keyframe (the reference frame 5-30
 steps ahead of a SAMP sit / lie-down clip, its chair or couch placed in the world) with its time
-offset. PPO (``training/algorithms/ppo.py``) with 6 mini-epochs per update, the tracking reward
+offset and the seat's pose against the character (a 439-value goal, ``skill_library/scene_interaction/goal.py``);
+chair episodes draw a seat height in ``task.seat_height_range`` ([0.40, 0.55] m) with probability
+``task.random_seat_probability`` (0.8), the chair and the seated part of the reference raised to it. PPO (``training/algorithms/ppo.py``) with 6 mini-epochs per update, the tracking reward
 without the root-height and contact terms, a critic over every observation group (the tracker's
 goal, ``privileged``, included). Adam 2e-5 for the encoder alone (the decoder's parameters are
 frozen and left out of the policy optimiser), 1e-4 for the critic. Config tree: ``data`` (the
