@@ -2,9 +2,15 @@
 
     .venv/bin/python scripts/plot_curves.py runs/path_follow runs/strike_push --out out/curves.png [--y episode_reward] [--smooth 10]
 
+Stage 4's baseline figure (ours, the no-prior ablation, PPO from scratch on joint actions), one PNG per task::
+
+    .venv/bin/python scripts/plot_curves.py runs/pick_up runs/pick_up_no_prior runs/pick_up_scratch \
+        --label ours --label "no prior (residual only)" --label "PPO from scratch" \
+        --title "pick-up: episode reward against samples" --smooth 10 --out out/pick_up_curves.png
+
 Each RUN_DIR's ``metrics.jsonl`` (one JSON object per iteration, written by ``training/runner.py``) gives a line of
 ``samples`` (x) against ``--y`` (default ``episode_reward``); iterations without that figure (no episode ended) are
-skipped. Drawn with PIL: axes with ticks, a legend of the run folders' names.
+skipped. Drawn with PIL: axes with ticks, a legend of the run folders' names (or the ``--label`` given for each run, in order).
 """
 
 from __future__ import annotations
@@ -143,10 +149,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--y", default="episode_reward", help="the metrics.jsonl figure to plot (default episode_reward)")
     ap.add_argument("--title", default="", help="the figure's title")
     ap.add_argument("--smooth", type=int, default=1, help="moving average over this many iterations (default 1: none)")
+    ap.add_argument("--label", action="append", default=[], help="the legend's name of each run, in order (default: the folder's)")
     args = ap.parse_args(argv)
+    if args.label and len(args.label) != len(args.runs):
+        ap.error(f"give one --label per run ({len(args.runs)} runs, {len(args.label)} labels)")
     curves = {}
-    for run in args.runs:
-        name = (run if run.is_dir() else run.parent).name
+    for k, run in enumerate(args.runs):
+        name = args.label[k] if args.label else (run if run.is_dir() else run.parent).name
         if name in curves:
             name = str(run)
         curves[name] = smooth(read_curve(run, args.y), args.smooth)

@@ -12,6 +12,12 @@ draws them as the paper's fig. MoE_weight). With ``video=N`` the first ``N`` epi
 humanoid's qpos, the free objects' and the mocap platforms' poses, the path of a task with one) until each ends, and
 :func:`render_episode_video` draws them after the loop as a grid MP4 (:func:`~hetskills_runtime.record.replay.render_tracks`).
 
+Naturalness (:mod:`skill_library.naturalness`): per episode the mean joint power (``sum_i |tau_i qdot_i|``, W) and
+the mean jerk (third finite difference of the body positions, m/s^3, mean over bodies), in every episode's result
+and as means over the episodes in the JSON (``naturalness``) and the summary. The policy may also be a plain
+joint-action policy without gates (the scratch baseline, ``training/stages/scratch.py``): ``policy.act(obs)[0]``
+gives its PD targets and no gate weights are recorded (nor for a no-prior ablation's skill).
+
 Success rules (each judged from the readout and the task's state before the env's auto-reset):
 
 * ``path_follow``: the episode ends with the target at the path's end (not terminated: no fall, never 1.5 m off)
@@ -40,6 +46,7 @@ from hetskills_runtime.config import from_dict
 from hetskills_runtime.env.batched import EnvConfig
 from skill_library.evaluation import evaluating, json_number
 from skill_library.language_prior import LanguageGuidedPolicy
+from skill_library.naturalness import NaturalnessMeter, mean_defined
 from skill_library.path_follow.task import PathFollowTaskConfig, end_time, make_path_follow_env
 from skill_library.pick_place import common as C
 from skill_library.pick_place.skill import REACH_RADIUS
@@ -174,6 +181,8 @@ class EpisodeResult:
     reward: float
     length: int  # control steps
     mean_target_distance: float | None
+    mean_joint_power: float | None = None  # W, mean over the episode's steps of sum_i |tau_i qdot_i|
+    mean_jerk: float | None = None  # m/s^3, mean over the steps and bodies of the body positions' third difference
 
 
 @dataclass
@@ -202,10 +211,18 @@ class DownstreamEval:
     def reasons(self) -> dict[str, int]:
         return {k: sum(e.reason == k for e in self.episodes) for k in REASONS}
 
+    def naturalness(self) -> dict:
+        """Means over the episodes of their mean joint power (W) and mean jerk (m/s^3)."""
+        return {"mean_joint_power_w": json_number(mean_defined(e.mean_joint_power for e in self.episodes)),
+                "mean_jerk_m_s3": json_number(mean_defined(e.mean_jerk for e in self.episodes)),
+                "definition": "per episode: mean over steps of sum_i |tau_i qdot_i| (W); mean over steps and bodies of "
+                              "|p_t - 3 p_t-1 + 3 p_t-2 - p_t-3| / dt^3 (m/s^3)"}
+
     def to_dict(self) -> dict:
         return {"skill": self.skill, "rule": self.rule, "episodes": len(self.episodes), "success_rate": json_number(self.success_rate),
                 "mean_reward": json_number(self.mean_reward), "mean_length_steps": json_number(self.mean_length),
-                "mean_length_s": json_number(self.mean_length * self.dt), "reasons": self.reasons(), "wall_time_s": self.wall_time_s,
+                "mean_length_s": json_number(self.mean_length * self.dt), "reasons": self.reasons(), "naturalness": self.naturalness(),
+                "wall_time_s": self.wall_time_s,
                 "extra": self.extra, "episode_results": [{k: json_number(v) for k, v in vars(e).items()} for e in self.episodes],
                 "gates": self.gates}
 
@@ -266,9 +283,10 @@ class EpisodeRecorder:
 
 
 @torch.no_grad()
-def evaluate_downstream(policy: LanguageGuidedPolicy, env, skill: str, episodes: int, labels: dict[str, list[str]] | None = None,
+def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str, list[str]] | None = None,
                         options: dict | None = None, progress=None, video: int = 0) -> DownstreamEval:
-    """Run ``episodes`` episodes of ``env`` (the skill's task env) with the deterministic ``policy`` (see the module doc).
+    """Run ``episodes`` episodes of ``env`` (the skill's task env) with the deterministic ``policy`` (see the module doc):
+    a :class:`LanguageGuidedPolicy` (its gate weights recorded) or any module whose ``act(obs)[0]`` are PD targets.
 
     ``options`` (the task's reset options, e.g. strike's ``target_pos``) set every episode's start; by default the task draws them.
     ``labels``: {part: its prompts} for the gate rows. Results are in episode order. ``video``: record episodes
@@ -281,6 +299,7 @@ def evaluate_downstream(policy: LanguageGuidedPolicy, env, skill: str, episodes:
     step_info: dict[str, Tensor] = {}
     original = task.evaluate
     recorder = EpisodeRecorder(env, min(video, episodes)) if video > 0 else None
+    meter = NaturalnessMeter(n, env.dt)
 
     def recorded() -> tuple[list[int], list[int]]:  # (slots, episodes) of the running episodes that are recorded
         running = torch.arange(n) + n * done_count
@@ -291,6 +310,7 @@ def evaluate_downstream(policy: LanguageGuidedPolicy, env, skill: str, episodes:
         step = original(r, actions, prev_action)
         step_info["met"] = rule.met(task, r, step).bool()
         step_info["task_truncated"] = step.truncated.clone()
+        meter.update(r)
         if recorder is not None:
             recorder.capture(r, *recorded())
         return step
@@ -298,7 +318,8 @@ def evaluate_downstream(policy: LanguageGuidedPolicy, env, skill: str, episodes:
     task.evaluate = evaluate
     reward, length = torch.zeros(n, dtype=torch.float64), torch.zeros(n, dtype=torch.long)
     met_any, distance_sum = torch.zeros(n, dtype=torch.bool), torch.zeros(n, dtype=torch.float64)
-    parts = list(policy.part_names)
+    gated = hasattr(policy, "latents") and getattr(getattr(policy, "mixture", None), "use_prior", True)
+    parts = list(policy.part_names) if gated else []
     weights: dict[str, list[list[float]]] = {p: [] for p in parts}
     results: list[EpisodeResult] = []
     try:
@@ -309,17 +330,22 @@ def evaluate_downstream(policy: LanguageGuidedPolicy, env, skill: str, episodes:
                     starting = [(i, e) for i, e in zip(*recorded()) if e not in recorder.frames]
                     if starting:
                         recorder.capture(env.readout, *map(list, zip(*starting)))
-                z, alpha = policy.latents(obs)
+                if hasattr(policy, "latents"):
+                    z, alpha = policy.latents(obs)
+                    action = policy.decode(obs, z)
+                else:
+                    action, alpha = policy.act(obs)[0], {}
                 if done_count[0] == 0:
                     for p in parts:
                         weights[p].append([round(float(a), 5) for a in alpha[p][0]])
-                obs, r, terminated, truncated, info = env.step(policy.decode(obs, z))
+                obs, r, terminated, truncated, info = env.step(action)
                 reward += r.double()
                 length += 1
                 met_any |= step_info["met"]
                 if "target_distance" in info:
                     distance_sum += info["target_distance"].double()
                 for i in (terminated | truncated).nonzero().flatten().tolist():
+                    natural = meter.finish(i)
                     if done_count[i] < quota[i]:
                         steps = int(length[i])
                         mean_d = float(distance_sum[i] / steps) if "target_distance" in info else None
@@ -327,7 +353,8 @@ def evaluate_downstream(policy: LanguageGuidedPolicy, env, skill: str, episodes:
                         ok = episode_success(rule, bool(met_any[i]), bool(step_info["met"][i]), term, fault, mean_d)
                         fallen = bool(info["fallen"][i]) if "fallen" in info else False
                         reason = failure_reason(ok, term, fallen, fault, bool(step_info["task_truncated"][i]))
-                        results.append(EpisodeResult(i + n * int(done_count[i]), ok, reason, float(reward[i]), steps, mean_d))
+                        results.append(EpisodeResult(i + n * int(done_count[i]), ok, reason, float(reward[i]), steps, mean_d,
+                                                     natural["mean_joint_power"], natural["mean_jerk"]))
                         done_count[i] += 1
                         if progress is not None:
                             progress(len(results), episodes)
@@ -448,8 +475,12 @@ def summary_rows(result: DownstreamEval) -> list[tuple[str, str]]:
     reasons = result.reasons()
     n = len(result.episodes)
     ok = reasons["success"]
+    nat = result.naturalness()
+    power, jerk = nat["mean_joint_power_w"], nat["mean_jerk_m_s3"]
     return [("episodes", str(n)), ("success rate", f"{100 * result.success_rate:.1f}% ({ok}/{n})"),
             ("mean episode reward", f"{result.mean_reward:.3f}"),
             ("mean episode length", f"{result.mean_length:.1f} steps ({result.mean_length * result.dt:.2f} s)"),
-            ("failures", ", ".join(f"{k} {reasons[k]}" for k in REASONS[1:])), ("wall time", f"{result.wall_time_s:.1f} s"),
+            ("failures", ", ".join(f"{k} {reasons[k]}" for k in REASONS[1:])),
+            ("mean joint power", "n/a" if power is None else f"{power:.1f} W"),
+            ("mean jerk", "n/a" if jerk is None else f"{jerk:.1f} m/s^3"), ("wall time", f"{result.wall_time_s:.1f} s"),
             ("success rule", result.rule)]

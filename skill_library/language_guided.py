@@ -3,7 +3,8 @@
 ``LanguageGuidedEncoder(config)(obs) -> {part: z_hat_p}`` with ``z_hat_p = sum_m alpha_p^m z_p^m + R_p``
 (:mod:`skill_library.language_prior`). Its state dict holds the text-to-motion encoder it was trained
 over (``prior.encoder.*``), the prompt embeddings (``prior.prompts``) and the mixture (``mixture.*``),
-so the skill runs without the text model. Reads ``proprioception``, ``history``, ``memory``, ``task``.
+so the skill runs without the text model. Reads ``proprioception``, ``history``, ``memory``, ``task``. A config with
+``use_prior: false`` (the no-prior ablation) has no gates and returns the residuals alone.
 
 A downstream skill subclasses it to set its ``condition`` (the name checked against the manifest), e.g.
 :class:`~skill_library.path_follow.encoder.PathFollowEncoder`; ``config_class`` is the config it is built from
@@ -30,6 +31,7 @@ class LanguageGuidedEncoderConfig:
     num_branches: int = 3  # M prompts per part
     task_dim: int = 10  # the task observation
     hidden: list[int] = field(default_factory=lambda: [256, 256])
+    use_prior: bool = True  # False: the no-prior ablation, z_hat_p = R_p alone (no gates; the prior is carried, never run)
 
     def __post_init__(self) -> None:
         if isinstance(self.prior, Mapping):
@@ -48,8 +50,9 @@ class LanguageGuidedEncoder(nn.Module):
         self.config = cfg = config or self.config_class()
         prompts = torch.zeros(cfg.prior.num_parts, cfg.num_branches, cfg.prior.text_dim)
         self.prior = LanguagePrior(TextToMotionEncoder(cfg.prior), prompts)
-        self.mixture = PriorMixture(self.prior.part_names, cfg.num_branches, cfg.task_dim, cfg.prior.latent_dim, cfg.hidden)
+        self.mixture = PriorMixture(self.prior.part_names, cfg.num_branches, cfg.task_dim, cfg.prior.latent_dim, cfg.hidden,
+                                    use_prior=cfg.use_prior)
 
     def forward(self, obs: Mapping[str, Tensor]) -> dict[str, Tensor]:
-        z, _ = self.mixture(obs, self.prior(obs))
+        z, _ = self.mixture(obs, self.prior(obs) if self.mixture.use_prior else None)
         return z

@@ -10,7 +10,8 @@
 * :class:`PriorMixture`: per part a gate ``G_p`` (MLP over the normalised ``[s_t, a_{t-1}, o_task]``)
   giving softmax weights over the M branches, and a residual ``R_p`` (MLP, same input, 64 out,
   last layer initialised at zero so training starts on the pure mixture);
-  ``z_hat_p = sum_m alpha_p^m z_p^m + R_p``.
+  ``z_hat_p = sum_m alpha_p^m z_p^m + R_p``. With ``use_prior=False`` (the no-prior ablation) there are no
+  gates and ``z_hat_p = R_p`` alone (same residual sizes); the prior is then never evaluated.
 * :class:`LanguageGuidedPolicy`: prior + mixture + frozen shared decoder. ``forward(obs)`` returns
   ``(z_hat, z_hat)`` (the mean latent, all parts concatenated, twice: PPO's "action mean" and the
   regularised latents), since stage 4 explores in latent space; :meth:`decode` turns a sampled
@@ -93,12 +94,14 @@ class PriorMixture(nn.Module):
     """Gates and residuals of every part over ``[proprioception, history, task]`` (normalised)."""
 
     def __init__(self, part_names: list[str], num_branches: int, task_dim: int, latent_dim: int = 64,
-                 hidden: list[int] | tuple[int, ...] = (256, 256), residual_init_scale: float = 0.0):
+                 hidden: list[int] | tuple[int, ...] = (256, 256), residual_init_scale: float = 0.0, use_prior: bool = True):
         super().__init__()
         self.part_names, self.num_branches, self.latent_dim = list(part_names), num_branches, latent_dim
+        self.use_prior = bool(use_prior)
         self.input_dim = PROPRIO_DIM + NUM_DOFS + task_dim
         self.norm = RunningNorm(self.input_dim)
-        self.gates = nn.ModuleDict({p: mlp([self.input_dim, *hidden, num_branches]) for p in self.part_names})
+        # The no-prior ablation has no gates at all (nothing of the mixture is left to learn but the residuals).
+        self.gates = nn.ModuleDict({p: mlp([self.input_dim, *hidden, num_branches]) for p in self.part_names} if use_prior else {})
         self.residuals = nn.ModuleDict({p: mlp([self.input_dim, *hidden, latent_dim]) for p in self.part_names})
         with torch.no_grad():
             for net in self.residuals.values():
@@ -114,13 +117,17 @@ class PriorMixture(nn.Module):
         self.norm.update(self._input(obs))
 
     def weights(self, obs: Mapping[str, Tensor]) -> dict[str, Tensor]:
+        """{part: alpha (N, M)}; empty without the prior."""
         x = self.norm(self._input(obs))
-        return {p: torch.softmax(self.gates[p](x), dim=-1) for p in self.part_names}
+        return {p: torch.softmax(self.gates[p](x), dim=-1) for p in self.gates}
 
-    def forward(self, obs: Mapping[str, Tensor], candidates: Mapping[str, Tensor]) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
-        """``candidates``: {part: (N, M, latent)} -> ({part: z_hat (N, latent)}, {part: alpha (N, M)})."""
+    def forward(self, obs: Mapping[str, Tensor], candidates: Mapping[str, Tensor] | None) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
+        """``candidates``: {part: (N, M, latent)} -> ({part: z_hat (N, latent)}, {part: alpha (N, M)}). Without the prior
+        (``use_prior=False``) ``candidates`` are ignored (None is fine), ``z_hat = R_p`` and alpha is empty."""
         x = self.norm(self._input(obs))
         z, alpha = {}, {}
+        if not self.use_prior:
+            return {p: self.residuals[p](x) for p in self.part_names}, alpha
         for p in self.part_names:
             alpha[p] = torch.softmax(self.gates[p](x), dim=-1)
             z[p] = (alpha[p].unsqueeze(-1) * candidates[p]).sum(1) + self.residuals[p](x)
@@ -148,7 +155,7 @@ class LanguageGuidedPolicy(nn.Module):
         return self
 
     def latents(self, obs: Mapping[str, Tensor]) -> tuple[Tensor, dict[str, Tensor]]:
-        z, alpha = self.mixture(obs, self.prior(obs))
+        z, alpha = self.mixture(obs, self.prior(obs) if self.mixture.use_prior else None)
         return torch.cat([z[p] for p in self.part_names], dim=-1), alpha
 
     def forward(self, obs: Mapping[str, Tensor]) -> tuple[Tensor, Tensor]:

@@ -128,6 +128,33 @@ def test_the_ppo_stage_trains_only_the_encoder_over_the_frozen_decoder_and_expor
     assert manifest["condition"] == "scene_interaction" and manifest["config"]["token_dim"] == 16
 
 
+def test_the_stage_can_start_from_a_trained_inbetweening_encoder_that_ignores_the_seat_at_first(library, tmp_path):
+    from hetskills_runtime.skills import load_decoder, save_module
+    from skill_library.inbetweening.encoder import InbetweeningEncoderConfig
+    from training.stages.scene_interaction import SceneInteractionStage, load_hsi_config
+
+    skills = export_untrained_tracking(tmp_path / "skills")
+    _, decoder_manifest = load_decoder(skills)
+    torch.manual_seed(3)
+    source = InbetweeningEncoder(InbetweeningEncoderConfig(**TINY_ENCODER))
+    obs = {"proprioception": torch.randn(5, PROPRIO_DIM), "history": torch.randn(5, 69), "goal": torch.randn(5, SCENE_GOAL_DIM),
+           "memory": torch.randn(5, 3 * PROPRIO_DIM)}
+    source.update_normalizers({**obs, "goal": obs["goal"][:, :433]})  # trained-looking normaliser statistics
+    save_module(skills / "inbetweening", source, {"name": "inbetweening", "kind": "skill", "condition": "inbetweening",
+                                                  "config": source.config.to_dict(), "decoder_fingerprint": decoder_manifest["fingerprint"]})
+    tiny = {**TINY, "skills": str(skills), "runner.out": str(tmp_path / "run"), "model.init_from": str(skills)}
+    stage = SceneInteractionStage(load_hsi_config("training/configs/hsi_cpu.yaml", tiny), library)
+    encoder = stage.policy.encoder.eval()
+    source.eval()
+    with torch.no_grad():
+        ours, theirs = encoder(obs), source({**obs, "goal": obs["goal"][:, :433]})
+    for part in theirs:  # the seat's columns start at zero weight: the in-betweening encoder's output exactly
+        torch.testing.assert_close(ours[part], theirs[part])
+    assert (encoder.encoders.arm.text_proj.weight[:, 433:] == 0).all()
+    with pytest.raises(ValueError, match="model.encoder is"):
+        SceneInteractionStage(load_hsi_config("training/configs/hsi_cpu.yaml", {**tiny, "model.encoder.token_dim": 32}), library)
+
+
 # -- the executor, the evaluation, the command line ----------------------------------------------
 PROGRAM = """\
 name: sit

@@ -8,6 +8,17 @@ import sys
 from .train_tracking import parse_overrides
 
 
+def open_stage(build, config: str | None, overrides: list[str]):
+    """``(stage, resumed)``: the stage built from ``config`` and ``--set`` overrides, resumed from its ``runner.out``;
+    None (after a one-line error on stderr) when the config or the checkpoint is refused."""
+    try:
+        stage = build(config, parse_overrides(overrides))
+        return stage, stage.runner.resume()
+    except (ValueError, RuntimeError, FileNotFoundError) as exc:
+        print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return None
+
+
 def distill_stage_main(argv: list[str] | None, doc: str, build, title: str, skill: str, what: str = "clips") -> int:
     """``build(config path, overrides) -> stage``; ``title`` for the progress display; ``skill`` the exported name."""
     from .progress import TrainingDisplay
@@ -19,12 +30,10 @@ def distill_stage_main(argv: list[str] | None, doc: str, build, title: str, skil
     parser.add_argument("--export", default=None, help="folder to export the skill checkpoint to")
     parser.add_argument("--resume-point", default=None, help="also write a compact resume file (no optimiser state) to PATH")
     args = parser.parse_args(argv)
-    try:
-        stage = build(args.config, parse_overrides(args.overrides))
-        resumed = stage.runner.resume()
-    except (ValueError, RuntimeError, FileNotFoundError) as exc:
-        print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
+    opened = open_stage(build, args.config, args.overrides)
+    if opened is None:
         return 2
+    stage, resumed = opened
     runner, cfg = stage.runner, stage.cfg
     state = f"resuming at iteration {runner.iteration}" if resumed else "starting"
     data = f"{len(stage.library)} {what}, " if getattr(stage, "library", None) is not None else ""

@@ -39,7 +39,8 @@ def eval_task(
     video_episodes: int = typer.Option(4, "--video-episodes", min=1, help="episodes in the --video grid (the first ones)"),
 ) -> None:
     """Run the skill's training task with the deterministic policy (the mean latent): success rate by the task's rule,
-    mean episode reward and length, why episodes ended (fall, lost, timeout, ...), wall time; episode 0's gate weights;
+    mean episode reward and length, why episodes ended (fall, lost, timeout, ...), the naturalness statistics (mean joint
+    power, mean jerk), wall time; episode 0's gate weights (none for a no-prior ablation);
     with --video the first episodes as a grid MP4 (one labelled tile each, failures red, the task's objects drawn)."""
     import json
 
@@ -71,7 +72,9 @@ def eval_task(
     for name, value in evaluation.summary_rows(result):
         table.add_row(name, value)
     console.print(table)
-    if gates_out is not None:
+    if gates_out is not None and not result.gates.get("parts"):
+        console.print(f"no gate weights to draw (the skill has no prior mixture: {manifest.get('ablation', 'no gates')})", highlight=False)
+    elif gates_out is not None:
         size = evaluation.draw_gate_heatmap(result.gates, gates_out, f"{skill}: gate weights per part and prompt, episode 0")
         console.print(f"wrote {gates_out} ({size[0]} x {size[1]})", highlight=False)
     if video is not None:

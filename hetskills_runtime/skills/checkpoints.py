@@ -59,7 +59,7 @@ from torch import nn
 from ..decoder import weights_fingerprint
 
 FORMAT_VERSION = 1
-KINDS = ("decoder", "skill")
+KINDS = ("decoder", "skill", "baseline")  # baseline: a training baseline's policy (stage 4's scratch PPO), never loaded as a skill
 
 __all__ = [
     "FORMAT_VERSION",

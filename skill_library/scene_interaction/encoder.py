@@ -5,13 +5,17 @@ condition, its goal token widened by the seat's pose: ``goal`` (N, 439) is
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+
+import torch
+from torch import Tensor
 
 from hetskills_runtime.normalizer import RunningNorm
 from skill_library.inbetweening.encoder import InbetweeningEncoder, InbetweeningEncoderConfig
 from skill_library.inbetweening.encoder import observation_sizes as keyframe_observation_sizes
 
-from .goal import SCENE_GOAL_DIM
+from .goal import SCENE_GOAL_DIM, SEAT_DIM
 
 __all__ = ["SceneInteractionEncoder", "SceneInteractionEncoderConfig", "observation_sizes"]
 
@@ -38,3 +42,26 @@ class SceneInteractionEncoder(InbetweeningEncoder):
 
     def observation_sizes(self) -> dict[str, int]:
         return observation_sizes(self.config)
+
+    WIDENED = ("encoders.arm.text_proj.weight", "encoders.body.text_proj.weight", "goal_norm.mean", "goal_norm.var")
+
+    @torch.no_grad()
+    def load_inbetweening_weights(self, state: Mapping[str, Tensor]) -> None:
+        """Start from a trained in-betweening encoder's ``state`` (its ``state_dict``, the same architecture but a
+        433-wide goal): every tensor copied, the goal token's input weights and normaliser into their first 433
+        columns; the 6 seat columns keep a zero weight (the seat starts out ignored) and a unit normaliser."""
+        own = self.state_dict()
+        if set(state) != set(own):
+            raise ValueError(f"not an in-betweening encoder of this architecture: keys differ ({sorted(set(state) ^ set(own))[:4]} ...)")
+        for key, value in state.items():
+            if key in self.WIDENED:
+                target = own[key]
+                if target.shape[-1] != SCENE_GOAL_DIM or value.shape[-1] != SCENE_GOAL_DIM - SEAT_DIM:
+                    raise ValueError(f"{key}: expected a {SCENE_GOAL_DIM - SEAT_DIM}-wide goal, got shape {tuple(value.shape)}")
+                target[..., : value.shape[-1]] = value
+                if key.endswith("weight"):
+                    target[..., value.shape[-1]:] = 0.0
+            elif value.shape != own[key].shape:
+                raise ValueError(f"{key}: shape {tuple(value.shape)}, this encoder's is {tuple(own[key].shape)} (config mismatch)")
+            else:
+                own[key].copy_(value)

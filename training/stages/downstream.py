@@ -27,6 +27,7 @@ How a new task plugs in
    skill's ``condition``), and implement ``make_env(self, cfg)`` returning the task's
    :class:`~hetskills_runtime.env.batched.BatchedEnv` (seed it with ``self.env_seed``). The env's ``task``
    group is the mixture's task input; its size becomes the exported encoder's ``task_dim``.
+   ``model.use_prior: false`` is the no-prior ablation (z = residual only; see :class:`DownstreamModelConfig`).
    ``manifest_extra()`` adds keys to the exported manifest and ``encoder_extra()`` fields to the exported
    encoder's config (strike: its ``style``).
 3. ``stage.train(iterations)`` resumes from ``runner.out`` and trains; ``stage.export(root)`` writes
@@ -82,6 +83,9 @@ class DownstreamModelConfig:
     prompts_body: list[str] = field(default_factory=list)  # M prompts for the other parts
     hidden: list[int] = field(default_factory=lambda: [256, 256])  # gate and residual MLPs
     critic_hidden: list[int] = field(default_factory=lambda: [512, 256])
+    # False: the no-prior ablation (z = R_p alone: no gates, the prior never evaluated; same residual sizes and PPO).
+    # The exported encoder's config and the manifest record it.
+    use_prior: bool = True
 
 
 class LatentPPO(PPO):
@@ -215,7 +219,8 @@ class DownstreamStage:
         self.env = self.make_env(cfg)
         sizes = self.env.observation_sizes
         self.task_dim = sizes["task"]
-        mixture = PriorMixture(language.part_names, language.num_branches, self.task_dim, language.latent_dim, cfg.model.hidden)
+        mixture = PriorMixture(language.part_names, language.num_branches, self.task_dim, language.latent_dim, cfg.model.hidden,
+                               use_prior=cfg.model.use_prior)
         self.policy = LanguageGuidedPolicy(language, mixture, decoder)
         self.critic = Critic(sum(sizes.values()), cfg.model.critic_hidden)
         self.generator = torch.Generator().manual_seed(cfg.seed + 17 * rank)
@@ -224,7 +229,7 @@ class DownstreamStage:
         latent_dim = self.policy.num_parts * self.policy.latent_dim
         self.ppo = LatentPPO(self.policy, self.critic, cfg.algorithm, cfg.env.num_envs, sizes, latent_dim, latent_dim, self.generator,
                              world=world, regularisers=regularisers, after_update=self._update_normalizers, exploration=ex)
-        # Only the gates and residuals learn: the policy optimiser holds the mixture's parameters alone.
+        # Only the gates and residuals learn: the policy optimiser holds the mixture's parameters alone (no gates without the prior).
         self.ppo.policy_opt = torch.optim.Adam(self.policy.mixture.parameters(), lr=cfg.algorithm.policy_lr)
         self.runner = OnPolicyRunner(self.env, self.ppo, cfg.runner, {**asdict(cfg), "decoder_fingerprint": self.decoder_fingerprint},
                                      self.generator, check_resume=self._check_decoder)
@@ -243,7 +248,7 @@ class DownstreamStage:
         """The skill's encoder (``encoder_class``) holding this policy's prior (t2m weights and prompt embeddings) and mixture."""
         prior, cls = self.policy.prior, self.encoder_class
         cfg = cls.config_class(prior=prior.encoder.config, num_branches=prior.num_branches, task_dim=self.task_dim,
-                               hidden=list(self.cfg.model.hidden), **self.encoder_extra())
+                               hidden=list(self.cfg.model.hidden), use_prior=self.cfg.model.use_prior, **self.encoder_extra())
         encoder = cls(cfg)
         encoder.prior.load_state_dict(prior.state_dict())
         encoder.mixture.load_state_dict(self.policy.mixture.state_dict())
@@ -255,9 +260,11 @@ class DownstreamStage:
 
         runner = self.runner
         training = {"iterations": runner.iteration, "samples": runner.samples, "wall_time_s": round(runner.wall_time, 1),
-                    "algorithm": "latent_ppo", "prompts": {"arm": self.cfg.model.prompts_arm, "body": self.cfg.model.prompts_body},
+                    "algorithm": "latent_ppo", "use_prior": self.cfg.model.use_prior,
+                    "prompts": {"arm": self.cfg.model.prompts_arm, "body": self.cfg.model.prompts_body},
                     "config": asdict(self.cfg)}
         encoder = self.encoder()
         save_module(Path(root) / self.skill_name, encoder, {
             "name": self.skill_name, "kind": "skill", "condition": encoder.condition, "config": encoder.config.to_dict(),
-            "decoder_fingerprint": self.decoder_fingerprint, "training": training, **self.manifest_extra()})
+            "decoder_fingerprint": self.decoder_fingerprint, "training": training,
+            **({} if self.cfg.model.use_prior else {"ablation": "no_prior"}), **self.manifest_extra()})

@@ -42,6 +42,9 @@ from .tracking import DataConfig
 class SceneInteractionModelConfig:
     encoder: SceneInteractionEncoderConfig = field(default_factory=SceneInteractionEncoderConfig)
     critic_hidden: list[int] = field(default_factory=lambda: [512, 256])
+    # A skill folder with a trained `inbetweening` checkpoint (same decoder) to start the encoder from; empty:
+    # a fresh encoder. A checkpoint in runner.out (a resume) overrides it.
+    init_from: str = ""
 
 
 @dataclass
@@ -80,6 +83,8 @@ class SceneInteractionStage:
         self.library = library if library is not None else _library(cfg)
         self.env = make_scene_interaction_env(self.library, cfg.env, cfg.task, seed=cfg.seed + 1000 * rank)
         self.policy = SceneInteractionPolicy(SceneInteractionEncoder(enc), decoder)
+        if cfg.model.init_from:
+            self._init_from_inbetweening(cfg.model.init_from, decoder_manifest)
         sizes = self.env.observation_sizes
         self.critic = Critic(sum(sizes.values()), cfg.model.critic_hidden)
         self.generator = torch.Generator().manual_seed(cfg.seed + 17 * rank)
@@ -89,6 +94,16 @@ class SceneInteractionStage:
         self.ppo.policy_opt = torch.optim.Adam(self.policy.encoder.parameters(), lr=cfg.algorithm.policy_lr)
         self.runner = OnPolicyRunner(self.env, self.ppo, cfg.runner, {**asdict(cfg), "decoder_fingerprint": self.decoder_fingerprint},
                                      self.generator, check_resume=self._check_decoder)
+
+    def _init_from_inbetweening(self, root: str, decoder_manifest: dict) -> None:
+        from hetskills_runtime.skills import check_compatible, load_skill
+
+        inbetweening, manifest = load_skill("inbetweening", root, frozen=True)
+        check_compatible(decoder_manifest, manifest)
+        if inbetweening.config.to_dict() != {**self.cfg.model.encoder.to_dict()}:
+            raise ValueError(f"model.init_from: {root}'s inbetweening encoder has config {inbetweening.config.to_dict()}, "
+                             f"model.encoder is {self.cfg.model.encoder.to_dict()}")
+        self.policy.encoder.load_inbetweening_weights(inbetweening.state_dict())
 
     def _update_normalizers(self, batch) -> None:
         self.policy.update_normalizers(batch)  # the encoder's; the frozen decoder's normalizer stays
