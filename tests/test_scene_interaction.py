@@ -108,7 +108,7 @@ def test_the_ppo_stage_trains_only_the_encoder_over_the_frozen_decoder_and_expor
     tiny = {**TINY, "skills": str(skills), "runner.out": str(tmp_path / "run")}
     cfg = load_hsi_config("training/configs/hsi_cpu.yaml", tiny)
     a = cfg.algorithm
-    assert (a.epochs, a.policy_lr, a.critic_lr) == (6, 2e-5, 1e-4)
+    assert (a.epochs, a.policy_lr, a.critic_lr) == (6, 5e-6, 1e-4)
     assert cfg.task.reward.scales["rh"] == 0 and cfg.task.reward.scales["contact"] == 0
     stage = SceneInteractionStage(cfg, library)
     [group] = stage.ppo.policy_opt.param_groups

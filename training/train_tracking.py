@@ -12,6 +12,7 @@ finishes the iteration and writes the checkpoint; a second time stops at once.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 
 import yaml
@@ -23,8 +24,16 @@ def parse_overrides(items: list[str]) -> dict:
         if "=" not in item:
             raise SystemExit(f"--set expects key=value, got '{item}'")
         key, value = item.split("=", 1)
-        out[key] = yaml.safe_load(value)
+        out[key] = _scalar(yaml.safe_load(value))
     return out
+
+
+_EXPONENT_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+
+
+def _scalar(value):
+    """YAML 1.1 reads ``5e-6`` (an exponent without a dot) as a string: here it is the number."""
+    return float(value) if isinstance(value, str) and _EXPONENT_NUMBER.fullmatch(value.strip()) else value
 
 
 def main(argv: list[str] | None = None) -> int:
