@@ -40,6 +40,7 @@ def test_l2q_is_zero_for_identical_and_sign_flipped_quaternions_and_the_norm_of_
     pred = gt.copy()
     pred[:, :, 3] = _yaw(np.array(math.pi / 2))  # one body a quarter turn off in every frame
     assert lb.l2q(pred, gt) == pytest.approx(math.sqrt(2 - 2 * math.cos(math.pi / 4)))
+    assert lb.l2q(pred[:, :1], gt[:, :1]) == pytest.approx(math.sqrt(2 - 2 * math.cos(math.pi / 4)))  # one frame
 
 
 def test_l2p_normalises_every_coordinate_by_the_training_std():

@@ -186,7 +186,7 @@ def hemisphere_align(pred: np.ndarray, gt: np.ndarray) -> tuple[np.ndarray, np.n
     gt = np.asarray(gt, np.float64)
     pred = np.asarray(pred, np.float64)
     step = np.sign(np.sum(gt[:, 1:] * gt[:, :-1], -1, keepdims=True))
-    signs = np.cumprod(np.concatenate([np.ones_like(step[:, :1]), np.where(step == 0, 1.0, step)], 1), 1)
+    signs = np.cumprod(np.concatenate([np.ones(gt[:, :1].shape[:-1] + (1,)), np.where(step == 0, 1.0, step)], 1), 1)
     gt = gt * signs
     flip = np.where(np.sum(pred * gt, -1, keepdims=True) < 0, -1.0, 1.0)
     return pred * flip, gt
