@@ -111,6 +111,7 @@ def test_the_task_aims_at_a_frame_5_to_30_steps_ahead_and_draws_again_when_reach
 
 # -- the stage ---------------------------------------------------------------------------------
 TINY = {"env.num_envs": 2, "algorithm.steps_per_env": 4, "algorithm.minibatches": 2, "algorithm.epochs": 1,
+        "runner.resume_from": "",  # a fresh start, not the committed resume point
         **{f"model.encoder.{k}": v for k, v in TINY_ENCODER.items()}}
 
 

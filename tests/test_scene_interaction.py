@@ -98,6 +98,7 @@ def test_the_library_holds_only_the_clips_with_furniture(tmp_path):
 
 # -- the stage ---------------------------------------------------------------------------------
 TINY = {"env.num_envs": 2, "algorithm.steps_per_env": 4, "algorithm.minibatches": 2, "model.critic_hidden": [16],
+        "runner.resume_from": "", "model.init_from": "",  # a fresh start: not the committed resume point, not the shipped skill
         **{f"model.encoder.{k}": v for k, v in TINY_ENCODER.items()}}
 
 

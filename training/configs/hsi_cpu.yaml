@@ -21,7 +21,9 @@ task:
 model:
   encoder: {num_parts: 2, latent_dim: 64, token_dim: 256, layers: 2, heads: 4, feedforward: 512, history_frames: 3, history_window: 30}
   critic_hidden: [512, 256]
+  init_from: skill_library/checkpoints  # a fresh run starts from the shipped in-betweening encoder (a resume point overrides it)
 # policy_lr: the paper's 2e-5 moved this policy too far per update from the in-betweening start (approx KL 0.14,
 # 66% of the samples clipped, iterations 1-27); 5e-6 from iteration 28.
 algorithm: {steps_per_env: 32, epochs: 6, minibatches: 4, policy_lr: 5.0e-6, critic_lr: 1.0e-4, action_log_std: -2.9}
-runner: {iterations: 100000, checkpoint_minutes: 5, update_threads: 2, out: runs/scene_interaction}
+runner: {iterations: 100000, checkpoint_minutes: 5, update_threads: 1, out: runs/scene_interaction,
+         resume_from: training/checkpoints/hsi_cpu.pt}  # the committed resume point, when runs/scene_interaction has none

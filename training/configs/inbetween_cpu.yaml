@@ -8,4 +8,5 @@ task: {rsi_probability: 0.8, future_frames: 2, min_offset: 5, max_offset: 30, hi
 model:
   encoder: {num_parts: 2, latent_dim: 64, token_dim: 256, layers: 2, heads: 4, feedforward: 512, history_frames: 3, history_window: 30}
 algorithm: {steps_per_env: 32, epochs: 2, minibatches: 4, lr: 2.0e-5, lambda_mr: 1.0e-3, lambda_ar: 5.0e-3}
-runner: {iterations: 100000, checkpoint_minutes: 5, update_threads: 2, out: runs/inbetweening}
+runner: {iterations: 100000, checkpoint_minutes: 5, update_threads: 1, out: runs/inbetweening,
+         resume_from: training/checkpoints/inbetween_cpu.pt}  # the committed resume point, when runs/inbetweening has none; one update thread beside another job

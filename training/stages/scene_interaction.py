@@ -42,8 +42,8 @@ from .tracking import DataConfig
 class SceneInteractionModelConfig:
     encoder: SceneInteractionEncoderConfig = field(default_factory=SceneInteractionEncoderConfig)
     critic_hidden: list[int] = field(default_factory=lambda: [512, 256])
-    # A skill folder with a trained `inbetweening` checkpoint (same decoder) to start the encoder from; empty:
-    # a fresh encoder. A checkpoint in runner.out (a resume) overrides it.
+    # A skill folder with a trained `inbetweening` checkpoint (same decoder) to start a fresh run's encoder from;
+    # empty: a fresh encoder. Not read when the runner has a checkpoint to resume from.
     init_from: str = ""
 
 
@@ -83,8 +83,6 @@ class SceneInteractionStage:
         self.library = library if library is not None else _library(cfg)
         self.env = make_scene_interaction_env(self.library, cfg.env, cfg.task, seed=cfg.seed + 1000 * rank)
         self.policy = SceneInteractionPolicy(SceneInteractionEncoder(enc), decoder)
-        if cfg.model.init_from:
-            self._init_from_inbetweening(cfg.model.init_from, decoder_manifest)
         sizes = self.env.observation_sizes
         self.critic = Critic(sum(sizes.values()), cfg.model.critic_hidden)
         self.generator = torch.Generator().manual_seed(cfg.seed + 17 * rank)
@@ -94,6 +92,9 @@ class SceneInteractionStage:
         self.ppo.policy_opt = torch.optim.Adam(self.policy.encoder.parameters(), lr=cfg.algorithm.policy_lr)
         self.runner = OnPolicyRunner(self.env, self.ppo, cfg.runner, {**asdict(cfg), "decoder_fingerprint": self.decoder_fingerprint},
                                      self.generator, check_resume=self._check_decoder)
+        resumable = [self.runner.checkpoint_path] + [Path(p) for p in (cfg.runner.resume_from, cfg.runner.init_from) if p]
+        if cfg.model.init_from and not any(p.is_file() for p in resumable):  # a resume would replace the weights anyway
+            self._init_from_inbetweening(cfg.model.init_from, decoder_manifest)
 
     def _init_from_inbetweening(self, root: str, decoder_manifest: dict) -> None:
         from hetskills_runtime.skills import check_compatible, load_skill
