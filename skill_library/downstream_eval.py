@@ -66,7 +66,7 @@ REASONS = ("success", "fall", "lost", "fault", "timeout", "missed")
 # -- the success rules: per step, "does the condition hold now" -------------------------------------------------------
 def path_follow_met(task, r, step) -> Tensor:
     """The moving target has reached the path's end (the rest of the rule is judged on the episode, see :func:`episode_success`)."""
-    return task.env.elapsed >= end_time(task.cumulative, task.speed, task.cfg.acceleration) - 1e-6
+    return task.env.elapsed >= end_time(task.cumulative, task.speed, task.cfg.acceleration, task.start_speed) - 1e-6
 
 
 def strike_met(task, r, step) -> Tensor:
@@ -163,6 +163,8 @@ def make_eval_env(skill: str, manifest: dict, num_envs: int, seed: int, max_epis
     if max_episode_seconds is not None:
         env_cfg.max_episode_seconds = max_episode_seconds
     task_cfg = from_dict(task_class, dict(config.get("task") or {}), "training.config.task")
+    if hasattr(task_cfg, "moving_start_probability"):
+        task_cfg.moving_start_probability = 0.0  # path follow trains partly from mid-walk starts; it is judged from standing
     return make_env(env_cfg, task_cfg, seed=seed)
 
 

@@ -252,3 +252,50 @@ def test_a_path_follow_unit_runs_in_the_executor(path_follow_registered, tmp_pat
     # it reaches the end after 0.5 + (1.207 - 0.25) s, and the schedule ends hold_seconds (1 s) later.
     assert [o.ended_by for o in outcomes] == ["schedule_complete"] * 2
     assert outcomes[0].seconds == pytest.approx(0.5 + (0.5 + math.sqrt(0.5) - 0.25) + 1.0, abs=0.04)
+
+
+# -- moving starts and the target's start speed -------------------------------------------------------
+def test_the_target_starting_at_speed_covers_the_path_when_end_time_says():
+    from skill_library.path_follow.task import end_time, target_distance
+
+    speed, v0 = torch.tensor([1.5, 1.5, 1.0]), torch.tensor([0.0, 1.0, 1.0])
+    for length in (0.2, 5.0):  # inside the ramp and beyond it
+        cum = torch.tensor([[0.0, length]] * 3)
+        t_end = end_time(cum, speed, 2.0, v0)
+        torch.testing.assert_close(target_distance(t_end, speed, 2.0, v0), torch.full((3,), length))
+    # from 1 m/s at 2 m/s^2 to 1.5 m/s: 0.25 s of ramp (0.3125 m), then cruise
+    torch.testing.assert_close(target_distance(torch.tensor([0.25, 1.25]), torch.tensor(1.5), 2.0, 1.0), torch.tensor([0.3125, 1.8125]))
+    assert float(end_time(torch.tensor([[0.0, 5.0]]), torch.tensor([1.0]), 2.0, torch.tensor([1.0]))) == pytest.approx(5.0)
+
+
+def gliding_library():
+    from hetskills_runtime.motion.library import MotionLibrary
+    from test_t2m_task import walking_clip
+
+    return MotionLibrary.from_clips([walking_clip("glide", 4.0, 1.2, 0.7)])
+
+
+def test_moving_starts_begin_mid_clip_with_its_past_as_history_and_the_target_at_walking_speed():
+    cfg = PathFollowTaskConfig(history_window=6, history_frames=3, moving_start_probability=1.0)
+    env = make_path_follow_env(EnvConfig(num_envs=4), cfg, seed=0, library=gliding_library())
+    env.reset()
+    task = env.task
+    assert bool(env.episode["moving"].all())
+    # the glide's speed, capped at the episode's cruising speed
+    torch.testing.assert_close(task.start_speed, task.speed.clamp(max=1.2), atol=0.02, rtol=0)
+    # the root faces the clip's heading, and the path's first segment leaves within max_turn of it
+    first = task.points[:, 1] - task.points[:, 0]
+    angle = torch.atan2(first[:, 1], first[:, 0])
+    assert bool(((angle - 0.7).abs() <= cfg.max_turn + 1e-4).all())
+    # the history is the clip's past: gliding frames (root speed 1.2 m/s in the heading frame), not the standing pose
+    standing = make_path_follow_env(EnvConfig(num_envs=4), PathFollowTaskConfig(history_window=6, history_frames=3), seed=0)
+    standing.reset()
+    assert not torch.allclose(task.history.sample(), standing.task.history.sample())
+    assert not bool(standing.episode["moving"].any()) and bool((standing.task.start_speed == 0).all())
+
+
+def test_moving_starts_need_a_library():
+    from skill_library.path_follow.task import PathFollowTask
+
+    with pytest.raises(ValueError, match="moving_start_probability > 0 needs a motion library"):
+        PathFollowTask(PathFollowTaskConfig(moving_start_probability=0.5))

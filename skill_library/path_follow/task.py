@@ -1,6 +1,11 @@
 """The path-follow training task (paper appendix "Downstream Task Rewards and Settings", Path Follow).
 
-An episode starts from the standing pose at the origin with a random heading, and draws a random
+An episode starts from the standing pose at the origin with a random heading or, with probability
+``moving_start_probability`` (training only; evaluation starts standing), from a uniform frame of a
+walking clip of the library's train split (``moving_start_content``), with that clip's preceding 2 s as
+the prior's history: the shipped text-to-motion prior walks on from such a state but does not start
+walking from standing (docs/text_to_motion.md), so standing starts alone give PPO no walking to steer.
+Either way it draws a random
 2-D path: a polyline of ``num_waypoints`` points starting at the root, each segment turned by at
 most ``max_turn`` from the previous one (the first from the character's heading), ``min_length`` to
 ``max_length`` (5-10 m) long in all. A target moves along it: from rest, accelerating at
@@ -24,7 +29,7 @@ there ``hold_seconds``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
@@ -32,16 +37,18 @@ from torch import Tensor
 from hetskills_runtime.character import rotations as R
 from hetskills_runtime.character.skeleton import part_dof_indices
 from hetskills_runtime.env.task import EpisodeStart, NoEpisodeMemory, TaskStep
-from hetskills_runtime.sim.backend import HumanoidState
+from hetskills_runtime.motion.library import MotionLibrary
+from hetskills_runtime.sim.backend import HumanoidState, reference_to_sim_state
 from hetskills_runtime.sim.observations import PROPRIO_DIM, proprioception, select_bodies
 from skill_library.text_to_motion.history import StateHistory
 from skill_library.text_to_motion.task import neutral_state, standing_proprioception
 
-__all__ = ["PathFollowTask", "PathFollowTaskConfig", "path_observation", "arc_length", "point_on_path", "path_targets", "end_time",
+__all__ = ["PathFollowTask", "PathFollowTaskConfig", "path_observation", "arc_length", "point_on_path", "path_targets", "end_time", "walking_library",
            "LEG_DOFS"]
 
 _PARTS5 = part_dof_indices(5)
 LEG_DOFS = sorted(_PARTS5["left_leg"] + _PARTS5["right_leg"])  # 24 hinges
+_STATE_FIELDS = ("root_pos", "root_rot", "root_vel", "root_angvel", "hinge_pos", "hinge_vel")
 
 
 @dataclass
@@ -62,6 +69,8 @@ class PathFollowTaskConfig:
     energy_clip: float = 0.1
     history_window: int = 60  # the prior's H_t
     history_frames: int = 6
+    moving_start_probability: float = 0.0  # episodes that start mid-walk (needs the library)
+    moving_start_content: list[str] = field(default_factory=lambda: ["walk", "walk-turn-left", "walk-turn-right"])
 
 
 def arc_length(points: Tensor) -> Tensor:
@@ -93,30 +102,39 @@ def path_observation(root_pos: Tensor, root_rot: Tensor, targets: Tensor) -> Ten
     return local.reshape(len(root_pos), -1)
 
 
-def target_distance(t: Tensor, speed: Tensor, acceleration: float) -> Tensor:
-    """Arc length covered at time ``t`` from rest: accelerate at ``acceleration`` to ``speed``, then cruise."""
-    ramp = speed / acceleration
-    return torch.where(t < ramp, 0.5 * acceleration * t**2, 0.5 * speed * ramp + speed * (t - ramp))
+def target_distance(t: Tensor, speed: Tensor, acceleration: float, start_speed: Tensor | float = 0.0) -> Tensor:
+    """Arc length covered at time ``t``: from ``start_speed`` (<= ``speed``; 0: rest) accelerate at ``acceleration`` to ``speed``, then cruise."""
+    v0 = torch.as_tensor(start_speed, dtype=speed.dtype)
+    ramp = (speed - v0) / acceleration
+    return torch.where(t < ramp, v0 * t + 0.5 * acceleration * t**2, v0 * ramp + 0.5 * acceleration * ramp**2 + speed * (t - ramp))
 
 
 def path_targets(points: Tensor, cumulative: Tensor, speed: Tensor, t: Tensor, acceleration: float, future_points: int,
-                 preview_seconds: float) -> Tensor:
+                 preview_seconds: float, start_speed: Tensor | float = 0.0) -> Tensor:
     """(n, K, 2): the moving target at ``t`` (n,) and every ``preview_seconds`` after, K = ``future_points``."""
     ahead = t.float()[:, None] + preview_seconds * torch.arange(future_points, dtype=torch.float32)
-    return point_on_path(points, cumulative, target_distance(ahead, speed[:, None], acceleration))
+    v0 = torch.as_tensor(start_speed, dtype=torch.float32)
+    v0 = v0[:, None] if v0.ndim else v0
+    return point_on_path(points, cumulative, target_distance(ahead, speed[:, None], acceleration, v0))
 
 
-def end_time(cumulative: Tensor, speed: Tensor, acceleration: float) -> Tensor:
+def end_time(cumulative: Tensor, speed: Tensor, acceleration: float, start_speed: Tensor | float = 0.0) -> Tensor:
     """(n,) seconds until the target reaches each path's end."""
     a, v, length = acceleration, speed, cumulative[:, -1]
-    ramp = v / a
-    ramp_length = 0.5 * v * ramp
-    return torch.where(length < ramp_length, (2 * length / a).sqrt(), ramp + (length - ramp_length) / v)
+    v0 = torch.as_tensor(start_speed, dtype=speed.dtype)
+    ramp = (v - v0) / a
+    ramp_length = v0 * ramp + 0.5 * a * ramp**2
+    return torch.where(length < ramp_length, ((v0**2 + 2 * a * length).sqrt() - v0) / a, ramp + (length - ramp_length) / v)
 
 
 class PathFollowTask(NoEpisodeMemory):
-    def __init__(self, config: PathFollowTaskConfig | None = None):
+    """``library``: the clips of moving starts (required when ``moving_start_probability > 0``)."""
+
+    def __init__(self, config: PathFollowTaskConfig | None = None, library: MotionLibrary | None = None):
         self.cfg = config or PathFollowTaskConfig()
+        if self.cfg.moving_start_probability > 0 and library is None:
+            raise ValueError("task.moving_start_probability > 0 needs a motion library of walking clips (make_path_follow_env loads one)")
+        self.library = library
 
     def observation_sizes(self) -> dict[str, int]:
         return {"proprioception": PROPRIO_DIM, "memory": self.cfg.history_frames * PROPRIO_DIM, "task": 2 * self.cfg.future_points}
@@ -130,6 +148,7 @@ class PathFollowTask(NoEpisodeMemory):
         self.points = torch.zeros(n, p, 2)
         self.cumulative = torch.zeros(n, p)
         self.speed = torch.ones(n)
+        self.start_speed = torch.zeros(n)  # the target's, at the episode's start: the walker's speed on moving starts
         self.last_proprio = torch.zeros(n, PROPRIO_DIM)
 
     # -- episodes --------------------------------------------------------------------------
@@ -145,6 +164,20 @@ class PathFollowTask(NoEpisodeMemory):
         steps = torch.stack([torch.cos(angles), torch.sin(angles)], -1) * lengths[..., None]
         return torch.cat([root_xy[:, None], root_xy[:, None] + steps.cumsum(1)], 1)
 
+    def moving_starts(self, n: int) -> tuple[HumanoidState, Tensor, Tensor]:
+        """``n`` mid-walk starts: the states, their proprioception (n, 289) and their 2 s of history (n, window, 289)."""
+        lib, g, dt, window = self.library, self.env.generator, self.env.dt, self.cfg.history_window
+        clips = torch.randint(len(lib), (n,), generator=g)
+        earliest = window * dt
+        span = (lib.durations[clips].double() - earliest - dt).clamp_min(0.0)
+        times = earliest + torch.rand(n, generator=g, dtype=torch.float64) * span
+        back = torch.arange(window, 0, -1, dtype=torch.float64) * dt  # oldest first
+        past = lib.state(clips.repeat_interleave(window), (times[:, None] - back).clamp_min(0.0).reshape(-1))
+        frames = proprioception(past.body_pos, past.body_rot, past.body_vel, past.body_angvel).reshape(n, window, PROPRIO_DIM)
+        ref = lib.state(clips, times)
+        now = proprioception(ref.body_pos, ref.body_rot, ref.body_vel, ref.body_angvel)
+        return reference_to_sim_state(ref, 0.01), now, frames
+
     def start(self, ids: Tensor, options: dict | None) -> EpisodeStart:
         env, cfg, options, n = self.env, self.cfg, options or {}, len(ids)
         g = env.generator
@@ -153,26 +186,37 @@ class PathFollowTask(NoEpisodeMemory):
         axis = torch.tensor([0.0, 0.0, 1.0]).expand(n, 3)
         state = HumanoidState(base.root_pos, R.quat_from_axis_and_angle(axis, heading), base.root_vel, base.root_angvel,
                               base.hinge_pos, base.hinge_vel)
+        now = standing_proprioception(n, env.model.standing_height)  # heading-frame features: the same for every heading
+        frames = now[:, None].expand(-1, cfg.history_window, -1).clone()
+        moving = torch.rand(n, generator=g) < cfg.moving_start_probability
+        if "heading" in options or "points" in options:
+            moving[:] = False  # a start the caller fixed
+        if moving.any():
+            walk, walk_now, walk_frames = self.moving_starts(int(moving.sum()))
+            for name in _STATE_FIELDS:
+                getattr(state, name)[moving] = getattr(walk, name)
+            heading[moving] = R.heading_angle(walk.root_rot)
+            now[moving], frames[moving] = walk_now, walk_frames
         points = torch.as_tensor(options["points"]).float() if "points" in options else self.draw_paths(state.root_pos[:, :2], heading)
         self.points[ids] = points
         self.cumulative[ids] = arc_length(points)
         speed = options.get("speed")
         self.speed[ids] = (torch.as_tensor(speed).float() if speed is not None
                            else cfg.min_speed + torch.rand(n, generator=g) * (cfg.max_speed - cfg.min_speed))
-        now = standing_proprioception(n, env.model.standing_height)  # heading-frame features: the same for every heading
-        self.history.fill_constant(ids, now)
+        self.start_speed[ids] = torch.where(moving, state.root_vel[:, :2].norm(dim=-1).float(), 0.0).minimum(self.speed[ids])
+        self.history.fill(ids, frames)
         self.last_proprio[ids] = now
-        return EpisodeStart(state, state.hinge_pos.clone(), torch.zeros(n, dtype=torch.float64), {})
+        return EpisodeStart(state, state.hinge_pos.clone(), torch.zeros(n, dtype=torch.float64), {"moving": moving})
 
     # -- targets -----------------------------------------------------------------------------
     def targets(self, rows: Tensor | None = None, times: Tensor | None = None) -> Tensor:
         """(n, K, 2) the target now and ``preview_seconds`` apart after, of ``rows`` (default all)."""
         cfg = self.cfg
         t = (self.env.elapsed if times is None else times).float()
-        pts, cum, speed = self.points, self.cumulative, self.speed
+        pts, cum, speed, v0 = self.points, self.cumulative, self.speed, self.start_speed
         if rows is not None:
-            t, pts, cum, speed = t[rows], pts[rows], cum[rows], speed[rows]
-        return path_targets(pts, cum, speed, t, cfg.acceleration, cfg.future_points, cfg.preview_seconds)
+            t, pts, cum, speed, v0 = t[rows], pts[rows], cum[rows], speed[rows], v0[rows]
+        return path_targets(pts, cum, speed, t, cfg.acceleration, cfg.future_points, cfg.preview_seconds, v0)
 
     def observe(self, readout, rows: Tensor | None = None) -> dict[str, Tensor]:
         r = readout
@@ -192,14 +236,31 @@ class PathFollowTask(NoEpisodeMemory):
         energy = -(cfg.energy_weight * power).clamp(0.0, cfg.energy_clip)
         fallen = r.body_pos[:, 0, 2] < cfg.fall_height
         terminated = (distance > cfg.termination_distance) | fallen
-        truncated = env.elapsed >= end_time(self.cumulative, self.speed, cfg.acceleration) + cfg.hold_seconds
+        truncated = env.elapsed >= end_time(self.cumulative, self.speed, cfg.acceleration, self.start_speed) + cfg.hold_seconds
         return TaskStep(track + energy, {"track": track, "energy": energy}, terminated, truncated,
                         {"target_distance": distance, "fallen": fallen})
 
 
 
 
-def make_path_follow_env(env_config=None, task: PathFollowTaskConfig | None = None, seed: int = 0):
+def walking_library(content: list[str], folder=None) -> MotionLibrary:
+    """The train clips of the library (default: the built one) whose content is one of ``content``."""
+    from hetskills_runtime.motion.build import default_library_dir
+    from hetskills_runtime.motion.library import Manifest
+
+    folder = folder or default_library_dir()
+    wanted = set(content)
+    ids = [e.id for e in Manifest.read(folder).clips if e.split == "train" and e.tags.get("content") in wanted]
+    if not ids:
+        raise ValueError(f"task.moving_start_content: no train clips of {sorted(wanted)} in {folder}")
+    return MotionLibrary(folder, clip_ids=ids)
+
+
+def make_path_follow_env(env_config=None, task: PathFollowTaskConfig | None = None, seed: int = 0, library: MotionLibrary | None = None):
+    """The path-follow env; with moving starts and no ``library``, the built library's walking clips."""
     from hetskills_runtime.env.batched import BatchedEnv
 
-    return BatchedEnv(PathFollowTask(task), env_config, seed=seed)
+    task = task or PathFollowTaskConfig()
+    if task.moving_start_probability > 0 and library is None:
+        library = walking_library(task.moving_start_content)
+    return BatchedEnv(PathFollowTask(task, library), env_config, seed=seed)
