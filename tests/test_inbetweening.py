@@ -243,3 +243,21 @@ def test_the_command_line_trains_and_exports_a_checkpoint_the_registry_loads(inb
     assert code == 0 and "exported inbetweening" in capsys.readouterr().out
     encoder, manifest = load_skill("inbetweening", tmp_path / "out")
     assert isinstance(encoder, InbetweeningEncoder) and manifest["training"]["iterations"] == 1
+
+
+def test_keyframe_clips_are_loaded_and_checked_like_any_clip_the_program_names(inbetween_registered, tmp_path):
+    from hetskills_runtime.program.compile import compile_program, runnable_problems
+    from hetskills_runtime.program.executor import ProgramExecutor
+    from hetskills_runtime.program.loader import load_program
+
+    write_standing_library(tmp_path / "lib2", ["still", "other"], frames=16)
+    text = PROGRAM.replace("initialization: {spawn: {pose: {clip: still, time: 0.0}}}", "initialization: {spawn: {pose: stand}}")
+    (tmp_path / "p.yaml").write_text(text.replace("- {clip: still, time: 0.4", "- {clip: other, time: 0.4"))
+    plan = compile_program(load_program(tmp_path / "p.yaml"), skills_root=inbetween_registered, library_dir=tmp_path / "lib2")
+    assert plan.clip_ids == ["still", "other"]  # no tracking unit and no clip spawn: the keyframes alone name them
+    outcomes = ProgramExecutor(plan, episodes=1, end_on_fall=False, max_unit_seconds=2.0).run()
+    assert [o.ended_by for o in outcomes] == ["schedule_complete"]
+    (tmp_path / "q.yaml").write_text(text.replace("- {clip: still, time: 0.4", "- {clip: stil, time: 0.4"))
+    problems, _ = runnable_problems(load_program(tmp_path / "q.yaml"), skills_root=inbetween_registered, library_dir=tmp_path / "lib2")
+    assert problems == [f"{tmp_path / 'q.yaml'}:9:18 units[0].condition.keyframes[1].clip: 'stil' is not a clip of the library "
+                        f"{tmp_path / 'lib2'} (similar ids: still)"]

@@ -35,7 +35,7 @@ class ExecutionPlan:
     encoders: dict[str, nn.Module]  # skill name -> encoder
     skill_manifests: dict[str, dict]
     library_dir: Path
-    clip_ids: list[str] = field(default_factory=list)  # clips the tracking units need
+    clip_ids: list[str] = field(default_factory=list)  # clips the units play, spawn on or take keyframes from
 
 
 Checkpoints = dict[str, tuple[nn.Module, dict]]  # checkpoint name -> (module, manifest)
@@ -93,6 +93,9 @@ def _clip_refs(program: Program) -> list[tuple[tuple, str]]:
         pose = getattr(spawn, "pose", None) if spawn is not None else None
         if pose is not None and not isinstance(pose, str) and pose.clip is not None:
             refs.append((("units", i, "initialization", "spawn", "pose", "clip"), pose.clip))
+        for k, key in enumerate(getattr(unit.condition, "keyframes", None) or []):  # in-betweening poses
+            if key.clip is not None:
+                refs.append((("units", i, "condition", "keyframes", k, "clip"), key.clip))
     return refs
 
 
