@@ -184,3 +184,48 @@ def test_every_skill_reads_its_initialization():
             "Condition: Provide the target placement position on the second table.\nTerminate: End when the box is successfully placed.\n")
     assert "task.md:5: 'Start from the final state of the strike skill.': the previous unit is 'pick_up_box1' (pick_up), not a strike unit" \
         in _error(text, scene)
+
+
+def test_vr_tracking_forms():
+    text = ('**VR Tracking Skill: Headset.**\nCondition: Follow the head and hands of the clip "bn2_walk_normal_001", aligned to the '
+            'character.\nTerminate: End when the clip has played to the end.\n'
+            '**Three-Point Tracking Skill.**\nCondition: Follow the head and hands of the clip "bn2_walk_normal_001".\n'
+            'Terminate: End after 4 seconds.\n'
+            '**VR Tracking Skill.**\nCondition: Follow the recorded head and hands in the file "recordings/session1.csv", aligned to '
+            'the world.\nTerminate: End when the clip has played to the end.\n')
+    program = plan_offline(text, name="vr")
+    assert [(u.name, u.skill) for u in program.units] == [
+        ("headset", "vr_tracking"), ("bn_2_walk_normal_001", "vr_tracking"), ("session_1", "vr_tracking")]
+    headset, plain, recorded = program.units
+    assert (headset.condition.clip, headset.condition.align, headset.terminate.kind) == ("bn2_walk_normal_001", "character", "schedule_complete")
+    assert "align" not in plain.condition.model_fields_set and plain.terminate.seconds == 4.0
+    assert (recorded.condition.file, recorded.condition.clip, recorded.condition.align) == ("recordings/session1.csv", None, "world")
+
+
+def _keyframes(unit) -> list[tuple[str, float, float]]:
+    return [(k.clip, k.time, k.offset) for k in unit.condition.keyframes]
+
+
+def test_inbetweening_forms():
+    clip = "bn2_walk-turn-left_normal_005"
+    text = (f'**Motion In-betweening Skill: Turn.**\nCondition: Reach the frames at 0, 1.5 and 3 seconds of the clip "{clip}", '
+            '1.5 seconds apart, the first after 0.5 seconds.\nTerminate: End when the last keyframe is reached.\n'
+            f'**Inbetweening Skill.**\nCondition: Reach the frames at 1 and 2 seconds of the clip "{clip}", 0.8 seconds apart.\n'
+            'Terminate: End when the last keyframe is reached.\n')
+    program = plan_offline(text, name="keys")
+    # unlabelled: named after the clip, as tracking units are
+    assert [(u.name, u.skill) for u in program.units] == [("turn", "inbetweening"), ("bn_2_walk_turn_left_normal_005", "inbetweening")]
+    assert _keyframes(program.units[0]) == [(clip, 0.0, 0.5), (clip, 1.5, 1.5), (clip, 3.0, 1.5)]
+    assert _keyframes(program.units[1]) == [(clip, 1.0, 0.8), (clip, 2.0, 0.8)]  # the first dt after the unit start
+    assert program.units[0].terminate.kind == "schedule_complete"
+
+
+def test_unmappable_inbetweening_sentence():
+    msg = _error('# T\n\n**Motion In-betweening Skill.**\nCondition: Reach a nice pose of the clip "dm_backflip" soon.\n'
+                 'Terminate: End when the last keyframe is reached.\n')
+    assert msg.startswith("task.md:4: cannot map the in-betweening condition 'Reach a nice pose of the clip \"dm_backflip\" soon.'; "
+                          "it maps: Reach the frames at <t1>, <t2>, ... and <tn> seconds of the clip \"<clip id>\", <dt> seconds apart")
+    msg = _error('**Motion In-betweening Skill.**\nCondition: Reach the frames at 1 and 2 seconds of the clip "dm_backflip".\n'
+                 'Terminate: End when the last keyframe is reached.\n')
+    assert msg == ("task.md:2: 'Reach the frames at 1 and 2 seconds of the clip \"dm_backflip\".': say how far apart the frames are "
+                   "(', <dt> seconds apart')")

@@ -20,8 +20,8 @@ def demo(
 ) -> None:
     """The main job on the embedded default: build the starter library, render a retargeted clip
     beside its source, and run the demo program with the shipped skills (MCAP + MP4):
-    programs/demo_skills.yaml (tracking, text to motion, tracking) when text-to-motion is shipped,
-    else programs/demo_tracking.yaml (tracking alone)."""
+    programs/demo_skills.yaml (tracking, text to motion, tracking, motion in-betweening, VR tracking)
+    when those skills are shipped, else programs/demo_tracking.yaml (tracking alone)."""
     from ..skills import available
 
     data_build(source=None, library=library, workers=workers, only=None, keep_going=True, amass=None, samp=None, humanml3d=None, joint_map=None, up=None)
@@ -29,7 +29,7 @@ def demo(
     data_render(clip_id=clip_id, out=out / "retargeted.mp4", compare=True, library=library, width=640, height=480)
     programs = Path(__file__).resolve().parents[2] / "programs"
     shipped = set(available())
-    if {"shared_decoder", "tracking", "text_to_motion"} <= shipped:
+    if {"shared_decoder", "tracking", "text_to_motion", "inbetweening", "vr_tracking"} <= shipped:
         program = programs / "demo_skills.yaml"
     elif {"shared_decoder", "tracking"} <= shipped:
         program = programs / "demo_tracking.yaml"

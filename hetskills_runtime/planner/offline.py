@@ -5,7 +5,8 @@ Each block's header names the skill (``Pick-up Skill`` -> ``pick_up``; ``Pick-an
 expands to pick_up, carry_to and put_down); each sentence of its Initialization, Condition
 and Terminate fields must match one of the forms listed in :data:`FORMS` for that field.
 Object mentions resolve to scene objects (:mod:`.scene_refs`), quoted text becomes
-text-to-motion prompts, "N seconds" a duration, "several consecutive frames" a frame count and
+text-to-motion prompts, clip ids (tracking, VR tracking, in-betweening keyframes) or a recorded
+head/hands file, "N seconds" a duration, "several consecutive frames" a frame count and
 "until the episode is externally stopped" ``never``. What the sentences leave open is filled by
 the conventions below (speeds, timeouts, where "in front of" is), so equal descriptions give
 equal programs. A sentence that matches no form is an error that quotes it, says where it is
@@ -44,9 +45,13 @@ SKILL_WORDS: dict[str, str] = {
     "locomotion": "path_follow", "walk": "path_follow", "human scene interaction": "scene_interaction",
     "scene interaction": "scene_interaction", "interaction": "scene_interaction", "strike": "strike",
     "text to motion": "text_to_motion", "motion tracking": "tracking", "tracking": "tracking",
+    "vr tracking": "vr_tracking", "three point tracking": "vr_tracking", "3 point tracking": "vr_tracking",
+    "motion in betweening": "inbetweening", "in betweening": "inbetweening", "motion inbetweening": "inbetweening",
+    "inbetweening": "inbetweening",
 }
 
-_NUMBER = r"(\d+(?:\.\d+)?)"
+_NUM = r"\d+(?:\.\d+)?"
+_NUMBER = rf"({_NUM})"
 _ORDINAL = "|".join(ORDINALS)
 
 FORMS: dict[str, list[str]] = {
@@ -66,7 +71,7 @@ FORMS: dict[str, list[str]] = {
         "End when <box> is successfully placed [on <platform>] [for several consecutive frames].",
         "End when the [full] interaction sequence (or schedule) is completed.",
         "End when <strike target> remains in a knocked-down orientation (or: is knocked down).",
-        "End when the clip has played to the end.",
+        "End when the clip has played to the end (or: the last keyframe is reached).",
     ],
     "pick_up": ["Provide the box position [of <platform>]."],
     "carry_to": ["Generate and follow a path from the current position to (or toward) [the front of] <object> [while carrying <box>]."],
@@ -82,6 +87,10 @@ FORMS: dict[str, list[str]] = {
     "text_to_motion": ['Set (or switch) the language embedding (or text prompt) to "<text>".', 'Set both prompts to "<text>".',
                        'Set the arm prompt to "<text>" and the body prompt to "<text>".'],
     "tracking": ['Track the clip "<clip id>".'],
+    "vr_tracking": ['Follow the head and hands of the clip "<clip id>"[, aligned to the character (or the world)].',
+                    'Follow the recorded head and hands in the file "<path>"[, aligned to the character (or the world)].'],
+    "inbetweening": ['Reach the frames at <t1>, <t2>, ... and <tn> seconds of the clip "<clip id>", <dt> seconds apart'
+                     '[, the first after <d0> seconds] (the first is <dt> seconds after the unit start by default).'],
     "pick_and_place": ["Reuse the same pick-up, carry-to, and put-down procedure for <box> by providing the <box> position, "
                        "the path from <platform> to <platform>, and the [first|second|...] target placement position."],
 }
@@ -211,7 +220,7 @@ class _Planner:
         if re.fullmatch(r"(?:continue|run) until the episode is (?:externally )?stopped", text):
             return {"kind": "never"}
         if re.fullmatch(r"end when the (?:full |whole |entire )?(?:interaction )?(?:sequence|schedule) is (?:completed?|finished)", text) or \
-                re.fullmatch(r"end when the clip has played to (?:the|its) end", text):
+                re.fullmatch(r"end when the (?:clip has played to (?:the|its) end|last keyframe is reached)", text):
             return {"kind": "schedule_complete"}
         m = re.fullmatch(r"end when the humanoid (?:stably )?lifts (?P<box>.+?)(?P<several> for several consecutive frames)?", text)
         if m:
@@ -259,12 +268,17 @@ class _Planner:
             raise _Unmapped(None, f"{block.header!r} has no Condition: field; it maps: " + "; ".join(FORMS[skill]))
         return s
 
+    def _form(self, block: Block, skill: str, what: str, pattern: str) -> tuple[Sentence, re.Match]:
+        """The block's Condition sentence and its match of ``pattern``; else the located error listing the skill's forms."""
+        s = self._condition(block, skill)
+        m = re.fullmatch(pattern, s.plain)
+        if not m:
+            raise self._no_form(s, skill, f"the {what} condition")
+        return s, m
+
     # -- one method per skill ---------------------------------------------------------------------
     def pick_up(self, block: Block) -> None:
-        s = self._condition(block, "pick_up")
-        m = re.fullmatch(r"provide the (?P<box>.+?) position(?: (?:of|on|at) (?P<where>.+))?", s.plain)
-        if not m:
-            raise self._no_form(s, "pick_up", "the pick-up condition")
+        s, m = self._form(block, "pick_up", "pick-up", r"provide the (?P<box>.+?) position(?: (?:of|on|at) (?P<where>.+))?")
         box = self._label_object(block, "box") or self._box_at(s, m["box"], m["where"])
         init = self.initialization(block, "pick_up")
         self.held = box
@@ -280,11 +294,9 @@ class _Planner:
         return on[0]
 
     def carry_to(self, block: Block) -> None:
-        s = self._condition(block, "carry_to")
-        m = re.fullmatch(r"generate and follow a path from the current position (?:to|toward|towards) (?:the front of )?(?P<target>.+?)"
-                         r"(?: while carrying (?P<box>.+))?", s.plain)
-        if not m:
-            raise self._no_form(s, "carry_to", "the carry-to condition")
+        s, m = self._form(block, "carry_to", "carry-to",
+                          r"generate and follow a path from the current position (?:to|toward|towards) (?:the front of )?(?P<target>.+?)"
+                          r"(?: while carrying (?P<box>.+))?")
         box = self._label_object(block, "box") or (self._resolve(s, m["box"], "box") if m["box"] else self.held)
         if box is None:
             raise _Unmapped(s, f"{s.text!r}: no box is held (no pick-up before) and none is named")
@@ -318,11 +330,9 @@ class _Planner:
         self._add("put_down", f"put_down_{box}", data)
 
     def path_follow(self, block: Block) -> None:
-        s = self._condition(block, "path_follow")
-        m = re.fullmatch(r"generate and follow a (?P<shape>straight |random )?(?:walking )?path (?:to|toward|towards) "
-                         r"(?:(?:a |the )?target location in front of (?P<front>.+)|(?P<target>.+))", s.plain)
-        if not m:
-            raise self._no_form(s, "path_follow", "the path-follow condition")
+        s, m = self._form(block, "path_follow", "path-follow",
+                          r"generate and follow a (?P<shape>straight |random )?(?:walking )?path (?:to|toward|towards) "
+                          r"(?:(?:a |the )?target location in front of (?P<front>.+)|(?P<target>.+))")
         name = self._resolve(s, m["front"] or m["target"])
         condition: dict[str, Any] = {"target": self._front(name)}
         if m["shape"]:
@@ -332,12 +342,10 @@ class _Planner:
         self._add("path_follow", f"walk_to_{name}", self._unit(init, condition, self.terminate(block, "path_follow"), "path_follow"))
 
     def scene_interaction(self, block: Block) -> None:
-        s = self._condition(block, "scene_interaction")
-        m = re.fullmatch(r"(?:specify|provide) a scheduled (?:interaction|inpainting target|target) sequence, including (?P<items>.+?)"
-                         r"(?:,? (?:and )?(?:assign a duration to each target (?:pose|frame)|with a (?:specified )?duration for each "
-                         r"target (?:pose|frame)))?", s.plain)
-        if not m:
-            raise self._no_form(s, "scene_interaction", "the interaction condition")
+        s, m = self._form(block, "scene_interaction", "interaction",
+                          r"(?:specify|provide) a scheduled (?:interaction|inpainting target|target) sequence, including (?P<items>.+?)"
+                          r"(?:,? (?:and )?(?:assign a duration to each target (?:pose|frame)|with a (?:specified )?duration for each "
+                          r"target (?:pose|frame)))?")
         schedule, seat = [], None
         for item in re.split(r",\s*(?:and\s+)?|\s+and\s+", m["items"]):
             item = item.strip()
@@ -372,10 +380,7 @@ class _Planner:
         self._add("scene_interaction", f"{verb}_{seat}", self._unit(init, condition, self.terminate(block, "scene_interaction"), "scene_interaction"))
 
     def strike(self, block: Block) -> None:
-        s = self._condition(block, "strike")
-        m = re.fullmatch(r"provide the (?P<target>.+?) position(?:,? and (?P<rest>.+))?", s.plain)
-        if not m:
-            raise self._no_form(s, "strike", "the strike condition")
+        s, m = self._form(block, "strike", "strike", r"provide the (?P<target>.+?) position(?:,? and (?P<rest>.+))?")
         target = self._resolve(s, m["target"], "strike_target")
         rest = words(m["rest"] or "")
         style = "push" if ("push" in rest or "pushing" in rest or "hands" in rest) else "kick"
@@ -395,26 +400,45 @@ class _Planner:
             condition = {"prompt": quoted[0]}
         if condition is None:
             raise self._no_form(s, "text_to_motion", "the text-to-motion condition")
-        init = self.initialization(block, "text_to_motion")
-        name = _slug(block.label) if block.label else "text_to_motion"
-        self._add("text_to_motion", name, self._unit(init, condition, self.terminate(block, "text_to_motion"), "text_to_motion"))
+        self._labelled_unit(block, "text_to_motion", condition, "text_to_motion")
+
+    def _labelled_unit(self, block: Block, skill: str, condition: dict, default_name: str) -> None:
+        """A unit named after the block's label (``Wave`` -> ``wave``), else after ``default_name``."""
+        init = self.initialization(block, skill)
+        name = _slug(block.label) if block.label else _slug(default_name)
+        self._add(skill, name, self._unit(init, condition, self.terminate(block, skill), skill))
 
     def tracking(self, block: Block) -> None:
-        s = self._condition(block, "tracking")
-        if not re.fullmatch(r'(?:track|follow) the (?:reference )?clip "q"', s.plain):
-            raise self._no_form(s, "tracking", "the tracking condition")
+        s, _ = self._form(block, "tracking", "tracking", r'(?:track|follow) the (?:reference )?clip "q"')
+        self._labelled_unit(block, "tracking", {"clip": s.quoted[0]}, s.quoted[0])
+
+    def vr_tracking(self, block: Block) -> None:
+        s, m = self._form(block, "vr_tracking", "VR-tracking",
+                          r'follow the (?:recorded )?head and (?:both )?hands (?:of the (?:reference )?(?P<clip>clip)|in the (?:recorded )?file) '
+                          r'"q"(?:,? aligned (?:to|with) the (?P<align>character|world))?')
+        source = s.quoted[0]
+        condition = {"clip": source} if m["clip"] else {"file": source}
+        if m["align"]:
+            condition["align"] = m["align"]
+        self._labelled_unit(block, "vr_tracking", condition, source if m["clip"] else Path(source).stem)
+
+    def inbetweening(self, block: Block) -> None:
+        s, m = self._form(block, "inbetweening", "in-betweening",
+                          rf'reach the (?:key)?frames? at (?P<times>{_NUM}(?:(?:,? and |, ){_NUM})*) seconds? of the clip "q"'
+                          rf'(?:, (?P<dt>{_NUM}) seconds? apart)?(?:,? (?:the )?first(?: one)? after (?P<first>{_NUM}) seconds?)?')
+        times = [float(t) for t in re.findall(_NUM, m["times"])]
+        offsets = [m["first"] or m["dt"]] + [m["dt"]] * (len(times) - 1)
+        if None in offsets:
+            raise _Unmapped(s, f"{s.text!r}: say how far apart the frames are (', <dt> seconds apart')")
         clip = s.quoted[0]
-        init = self.initialization(block, "tracking")
-        name = _slug(block.label) if block.label else _slug(clip)
-        self._add("tracking", name, self._unit(init, {"clip": clip}, self.terminate(block, "tracking"), "tracking"))
+        keyframes = [{"clip": clip, "time": t, "offset": float(o)} for t, o in zip(times, offsets)]
+        self._labelled_unit(block, "inbetweening", {"keyframes": keyframes}, clip)
 
     def pick_and_place(self, block: Block) -> None:
-        s = self._condition(block, "pick_and_place")
-        m = re.fullmatch(r"reuse the same pick[- ]up, carry[- ]to,? and put[- ]down procedure for (?P<box>.+?) by providing "
-                         r"(?P<box2>.+?) position, the path from (?P<src>.+?) to (?P<dst>.+?),? and the (?:(?P<ordinal>" + _ORDINAL + r") )?"
-                         r"(?:target )?placement position(?: on (?P<on>.+))?", s.plain)
-        if not m:
-            raise self._no_form(s, "pick_and_place", "the pick-and-place condition")
+        s, m = self._form(block, "pick_and_place", "pick-and-place",
+                          r"reuse the same pick[- ]up, carry[- ]to,? and put[- ]down procedure for (?P<box>.+?) by providing "
+                          r"(?P<box2>.+?) position, the path from (?P<src>.+?) to (?P<dst>.+?),? and the (?:(?P<ordinal>" + _ORDINAL + r") )?"
+                          r"(?:target )?placement position(?: on (?P<on>.+))?")
         box = self._label_object(block, "box") or self._resolve(s, m["box"], "box")
         if self._resolve(s, m["box2"], "box") != box:
             raise _Unmapped(s, f"{s.text!r}: the procedure is for {box} but the position given is of {self._resolve(s, m['box2'], 'box')}")
