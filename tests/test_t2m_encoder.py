@@ -285,3 +285,11 @@ def test_the_residual_ablation_reads_the_training_mean_future_when_a_rollout_has
     for p in enc.part_names:
         torch.testing.assert_close(without[p], at_mean[p])
     assert not torch.allclose(without["arm"], moved["arm"])
+
+
+def test_preceding_frames_queries_the_window_before_each_start_oldest_first_clamped_at_zero():
+    from skill_library.text_to_motion.history import preceding_frames
+
+    clips, times = preceding_frames(torch.tensor([3, 5]), torch.tensor([1.0, 0.05]), window=3, dt=0.1)
+    assert clips.tolist() == [3, 3, 3, 5, 5, 5]
+    torch.testing.assert_close(times, torch.tensor([0.7, 0.8, 0.9, 0.0, 0.0, 0.0], dtype=torch.float64))

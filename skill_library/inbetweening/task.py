@@ -36,7 +36,7 @@ from hetskills_runtime.env.task import EpisodeStart, TaskStep
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.sim.backend import SimReadout
 from hetskills_runtime.sim.observations import GOAL_FRAME_DIM, PROPRIO_DIM, proprioception
-from skill_library.text_to_motion.history import StateHistory
+from skill_library.text_to_motion.history import StateHistory, preceding_frames
 from skill_library.tracking.task import TrackingTask, TrackingTaskConfig, restart_references, rows
 
 from .goal import KEYFRAME_GOAL_DIM, keyframe_error, keyframe_goal
@@ -100,9 +100,9 @@ class InbetweeningTask(TrackingTask):
     def start(self, ids: Tensor, options: dict[str, Tensor] | None) -> EpisodeStart:
         start = super().start(ids, options)
         clips = start.episode["clip"]
-        back = torch.arange(self.cfg.history_window, 0, -1, dtype=torch.float64) * self.env.dt  # oldest first
-        past = self.library.state(clips.repeat_interleave(len(back)), (start.time[:, None] - back).clamp_min(0.0).reshape(-1))
-        self.history.fill(ids, _proprio(past).reshape(len(ids), len(back), PROPRIO_DIM))
+        window = self.cfg.history_window
+        past = self.library.state(*preceding_frames(clips, start.time, window, self.env.dt))
+        self.history.fill(ids, _proprio(past).reshape(len(ids), window, PROPRIO_DIM))
         self.last_proprio[ids] = _proprio(rows(self.refs[0], ids))
         self._draw_keyframes(ids, clips, start.time)
         return start

@@ -40,7 +40,7 @@ from hetskills_runtime.env.task import EpisodeStart, NoEpisodeMemory, TaskStep
 from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.sim.backend import HumanoidState, reference_to_sim_state
 from hetskills_runtime.sim.observations import PROPRIO_DIM, proprioception, select_bodies
-from skill_library.text_to_motion.history import StateHistory
+from skill_library.text_to_motion.history import StateHistory, preceding_frames
 from skill_library.text_to_motion.task import neutral_state, standing_proprioception
 
 __all__ = ["PathFollowTask", "PathFollowTaskConfig", "path_observation", "arc_length", "point_on_path", "path_targets", "end_time", "walking_library",
@@ -171,8 +171,7 @@ class PathFollowTask(NoEpisodeMemory):
         earliest = window * dt
         span = (lib.durations[clips].double() - earliest - dt).clamp_min(0.0)
         times = earliest + torch.rand(n, generator=g, dtype=torch.float64) * span
-        back = torch.arange(window, 0, -1, dtype=torch.float64) * dt  # oldest first
-        past = lib.state(clips.repeat_interleave(window), (times[:, None] - back).clamp_min(0.0).reshape(-1))
+        past = lib.state(*preceding_frames(clips, times, window, dt))
         frames = proprioception(past.body_pos, past.body_rot, past.body_vel, past.body_angvel).reshape(n, window, PROPRIO_DIM)
         ref = lib.state(clips, times)
         now = proprioception(ref.body_pos, ref.body_rot, ref.body_vel, ref.body_angvel)

@@ -49,6 +49,7 @@ from hetskills_runtime.sim.observations import PROPRIO_DIM
 from skill_library.inbetweening.task import InbetweeningTask, InbetweeningTaskConfig, _proprio
 from skill_library.tracking.rewards import DEFAULT_SCALES, TrackingRewardConfig
 from skill_library.tracking.task import restart_references, rows
+from skill_library.text_to_motion.history import preceding_frames
 
 from .goal import SCENE_GOAL_DIM, seat_goal, seat_of
 
@@ -202,11 +203,10 @@ class SceneInteractionTask(InbetweeningTask):
             self._starting = None
         delta = self.seat_delta[ids]
         if bool((delta != 0).any()):  # the history the episode starts with, raised as its reference is
-            back = torch.arange(self.cfg.history_window, 0, -1, dtype=torch.float64) * self.env.dt
-            times = (start.time[:, None] - back).clamp_min(0.0).reshape(-1)
-            many = clips.repeat_interleave(len(back))
-            past = self._lift(self.library.state(many, times), many, times, delta.repeat_interleave(len(back)))
-            self.history.fill(ids, _proprio(past).reshape(len(ids), len(back), PROPRIO_DIM))
+            window = self.cfg.history_window
+            many, times = preceding_frames(clips, start.time, window, self.env.dt)
+            past = self._lift(self.library.state(many, times), many, times, delta.repeat_interleave(window))
+            self.history.fill(ids, _proprio(past).reshape(len(ids), window, PROPRIO_DIM))
         placed = self.env.episode["clip"].clone() if "clip" in self.env.episode else torch.zeros(self.env.num_envs, dtype=torch.long)
         placed[ids] = clips
         if self.furniture.count:

@@ -31,7 +31,15 @@ from torch import Tensor
 
 from hetskills_runtime.sim.observations import PROPRIO_DIM
 
-__all__ = ["StateHistory", "history_offsets"]
+__all__ = ["StateHistory", "history_offsets", "preceding_frames"]
+
+
+def preceding_frames(clips: Tensor, times: Tensor, window: int, dt: float) -> tuple[Tensor, Tensor]:
+    """Library queries ``(clip, time)`` of the ``window`` control steps before each of ``clips`` (n,) at
+    ``times`` (n,) s, oldest first: ``n * window`` rows, row ``i * window + k`` for clip i (times clamped at 0),
+    the history a start from that frame remembers (``StateHistory.fill`` after a reshape to (n, window, ...))."""
+    back = torch.arange(window, 0, -1, dtype=torch.float64) * dt
+    return clips.repeat_interleave(window), (times.double()[:, None] - back).clamp_min(0.0).reshape(-1)
 
 
 def history_offsets(window: int, frames: int) -> tuple[int, ...]:

@@ -37,7 +37,7 @@ from skill_library.tracking.goal import align_reference, tracking_goal
 from skill_library.tracking.rewards import TrackingRewardConfig
 from skill_library.tracking.task import place_furniture, restart_references, rows, tracking_reward_and_errors
 
-from .history import StateHistory
+from .history import StateHistory, preceding_frames
 
 MODES = ("first", "rsi", "rmi", "neutral")
 
@@ -144,9 +144,9 @@ class TextToMotionTask(NoEpisodeMemory):
         other = torch.randint(len(lib), (n,), generator=g)
         source_clip = torch.where(modes == 2, other, clips)
         source_time = torch.where(modes == 2, lib.durations[other].double(), times)
-        back = torch.arange(self.cfg.history_window, 0, -1, dtype=torch.float64) * dt  # oldest first
-        past = lib.state(source_clip.repeat_interleave(len(back)), (source_time[:, None] - back).clamp_min(0.0).reshape(-1))
-        frames = proprioception(past.body_pos, past.body_rot, past.body_vel, past.body_angvel).reshape(n, len(back), PROPRIO_DIM)
+        window = self.cfg.history_window
+        past = lib.state(*preceding_frames(source_clip, source_time, window, dt))
+        frames = proprioception(past.body_pos, past.body_rot, past.body_vel, past.body_angvel).reshape(n, window, PROPRIO_DIM)
         start_ref = lib.state(source_clip, source_time)
         state = reference_to_sim_state(start_ref, self.cfg.init_height_offset)
         state = HumanoidState(*(t.clone() for t in (state.root_pos, state.root_rot, state.root_vel, state.root_angvel,
@@ -159,10 +159,10 @@ class TextToMotionTask(NoEpisodeMemory):
         now = proprioception(start_ref.body_pos, start_ref.body_rot, start_ref.body_vel, start_ref.body_angvel)
         if neutral.any():
             now[neutral] = standing_proprioception(int(neutral.sum()), env.model.standing_height)
-            frames[neutral] = now[neutral][:, None].expand(-1, len(back), -1)
+            frames[neutral] = now[neutral][:, None].expand(-1, window, -1)
         first = modes == 0
         if first.any():  # before the first frame there is nothing: that frame, repeated
-            frames[first] = now[first][:, None].expand(-1, len(back), -1)
+            frames[first] = now[first][:, None].expand(-1, window, -1)
         target = lib.state(clips, times)
         yaw, shift = alignment(state.root_pos, state.root_rot, target)
         on_target = (modes == 0) | (modes == 1)
