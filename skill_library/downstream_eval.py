@@ -154,8 +154,10 @@ def load_downstream_policy(skill: str, root=None) -> tuple[LanguageGuidedPolicy,
     return LanguageGuidedPolicy(encoder.prior, encoder.mixture, decoder).eval(), manifest
 
 
-def make_eval_env(skill: str, manifest: dict, num_envs: int, seed: int, max_episode_seconds: float | None = None):
-    """The skill's training task env from its manifest's ``training.config`` (``env``, ``task``), ``num_envs`` wide."""
+def make_eval_env(skill: str, manifest: dict, num_envs: int, seed: int, max_episode_seconds: float | None = None,
+                  moving_starts: float = 0.0):
+    """The skill's training task env from its manifest's ``training.config`` (``env``, ``task``), ``num_envs`` wide;
+    path follow's episodes start standing, or mid-walk with probability ``moving_starts`` (its training mix is ignored)."""
     task_class, make_env = SKILLS[skill]
     config = (manifest.get("training") or {}).get("config") or {}
     env_cfg = from_dict(EnvConfig, dict(config.get("env") or {}), "training.config.env")
@@ -164,7 +166,9 @@ def make_eval_env(skill: str, manifest: dict, num_envs: int, seed: int, max_epis
         env_cfg.max_episode_seconds = max_episode_seconds
     task_cfg = from_dict(task_class, dict(config.get("task") or {}), "training.config.task")
     if hasattr(task_cfg, "moving_start_probability"):
-        task_cfg.moving_start_probability = 0.0  # path follow trains partly from mid-walk starts; it is judged from standing
+        task_cfg.moving_start_probability = moving_starts
+    elif moving_starts:
+        raise ValueError(f"--moving-starts is for path_follow; {skill} episodes start as its task does")
     return make_env(env_cfg, task_cfg, seed=seed)
 
 

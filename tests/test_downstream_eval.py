@@ -261,3 +261,10 @@ def test_eval_task_names_the_tasks_it_knows():
     res = CliRunner().invoke(app, ["eval", "task", "dance"])
     assert res.exit_code == 2
     assert "NAME must be one of path_follow, strike, pick_up, carry_to, put_down, got 'dance'" in res.output
+
+
+def test_moving_starts_are_only_for_path_follow():
+    from skill_library.downstream_eval import make_eval_env
+
+    with pytest.raises(ValueError, match="--moving-starts is for path_follow; strike episodes start as its task does"):
+        make_eval_env("strike", {}, num_envs=2, seed=0, moving_starts=0.5)

@@ -37,6 +37,8 @@ def eval_task(
     gates_out: Optional[Path] = typer.Option(None, "--gates", help="draw episode 0's gate weights as a heatmap PNG here"),
     video: Optional[Path] = typer.Option(None, "--video", help="render the first --video-episodes episodes as a grid MP4 here"),
     video_episodes: int = typer.Option(4, "--video-episodes", min=1, help="episodes in the --video grid (the first ones)"),
+    moving_starts: float = typer.Option(0.0, "--moving-starts", min=0.0, max=1.0,
+                                        help="path_follow: share of episodes that start mid-walk on a walking clip (default: all standing)"),
 ) -> None:
     """Run the skill's training task with the deterministic policy (the mean latent): success rate by the task's rule,
     mean episode reward and length, why episodes ended (fall, lost, timeout, ...), the naturalness statistics (mean joint
@@ -56,7 +58,7 @@ def eval_task(
     try:
         evaluation = downstream_evaluation(skill)
         policy, manifest = evaluation.load_downstream_policy(skill, skills)
-        env = evaluation.make_eval_env(skill, manifest, min(num_envs, episodes), seed, max_seconds)
+        env = evaluation.make_eval_env(skill, manifest, min(num_envs, episodes), seed, max_seconds, moving_starts)
     except KeyError as exc:
         fail(str(exc.args[0]) if exc.args else str(exc))
     except (CheckpointError, FileNotFoundError, ValueError) as exc:
@@ -66,6 +68,8 @@ def eval_task(
     console.print(f"{skill}: {episodes} episodes, {env.num_envs} in parallel, deterministic policy", highlight=False)
     result = evaluation.evaluate_downstream(policy, env, skill, episodes, labels, video=video_episodes if video is not None else 0)
     result.extra["seed"] = seed
+    if moving_starts:
+        result.extra["moving_starts"] = moving_starts
     table = Table(title=f"{skill} (iterations trained: {(manifest.get('training') or {}).get('iterations', '?')})")
     table.add_column("figure")
     table.add_column("value")
