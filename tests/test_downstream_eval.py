@@ -33,7 +33,9 @@ def skills(tmp_path_factory):
     common = {**TINY, "skills": str(root)}
     StrikeStage(load_strike_config("training/configs/strike_kick_cpu.yaml", {**common, "runner.out": str(tmp / "strike")}),
                 prior=tiny_prior(), encode=fake_encode).export(root)
-    PathFollowStage(load_path_follow_config("training/configs/path_follow_cpu.yaml", {**common, "runner.out": str(tmp / "path")}),
+    PathFollowStage(load_path_follow_config("training/configs/path_follow_cpu.yaml", {**common, "runner.out": str(tmp / "path"),
+                                                                                      "task.moving_start_probability": 0.0,
+                                                                                      "runner.resume_from": ""}),
                     prior=tiny_prior(), encode=fake_encode).export(root)
     from training.stages.pick_place import load_pick_place_config, pick_place_stage
 

@@ -111,7 +111,8 @@ def test_the_env_gives_the_groups_the_paper_reward_and_ends_off_the_path():
 
 # -- the stage -------------------------------------------------------------------------------------
 TINY = {"env.num_envs": 2, "algorithm.steps_per_env": 4, "algorithm.minibatches": 2, "model.critic_hidden": [16],
-        "model.hidden": [16], "task.history_window": 6, "task.history_frames": 3}
+        "model.hidden": [16], "task.history_window": 6, "task.history_frames": 3,
+        "task.moving_start_probability": 0.0, "runner.resume_from": ""}  # standing starts: no library needed; no real resume point
 
 
 def test_latent_log_std_anneals_between_500_and_1000():
@@ -157,7 +158,8 @@ def test_the_stage_refuses_a_prior_with_another_history(tmp_path):
     from training.stages.path_follow import PathFollowStage, load_path_follow_config
 
     skills = export_untrained_tracking(tmp_path / "skills", seed=0)
-    cfg = load_path_follow_config("training/configs/path_follow_cpu.yaml", {"skills": str(skills), "runner.out": str(tmp_path / "run")})
+    cfg = load_path_follow_config("training/configs/path_follow_cpu.yaml", {"skills": str(skills), "runner.out": str(tmp_path / "run"),
+                                                                              "task.moving_start_probability": 0.0, "runner.resume_from": ""})
     assert (cfg.task.history_window, cfg.task.history_frames) == (60, 6)  # the paper's prior reads 6 frames of 60
     with pytest.raises(ValueError, match="history"):
         PathFollowStage(cfg, prior=tiny_prior(), encode=fake_encode)
