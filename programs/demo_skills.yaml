@@ -1,13 +1,13 @@
 # The demo of heterogeneous skills over one frozen decoder: tracking, then text-to-motion (one
 # prompt for the whole body, then separate arm and body prompts), then tracking again, then the two
-# motion-completion skills: in-betweening (four keyframes of a walk with a left turn) and VR
-# tracking (a walk's head and hands, aligned to the character; the rest of the body is the
-# skill's own). Every unit after the first starts from the previous unit's final state; at each
+# motion-completion skills: in-betweening (three keyframes of a walk with a left turn, 0-2 s) and VR
+# tracking (the rest of that turn, from 2 s: its head and hands, aligned to the character; the rest
+# of the body is the skill's own). Every unit after the first starts from the previous unit's final state; at each
 # boundary the executor swaps the skill encoder and keeps the decoder. The prompts are in-place
 # motions: the shipped text-to-motion student follows those (every in-place test clip), not yet
 # locomotion prompts (docs/text_to_motion.md), so the walk is a tracking unit.
 name: demo_skills
-description: A humanoid waves (tracking), raises both hands and waves its right hand while standing (text to motion), walks off (tracking), walks a left turn through four keyframes (motion in-betweening), then walks following a headset's head and hands (VR tracking).
+description: A humanoid waves (tracking), raises both hands and waves its right hand while standing (text to motion), walks off (tracking), walks a left turn through three keyframes (motion in-betweening), then walks out of the turn following a headset's head and hands (VR tracking).
 units:
   - name: wave
     skill: tracking
@@ -38,10 +38,9 @@ units:
         - {clip: bn2_walk-turn-left_normal_005, time: 0.0, offset: 0.5}
         - {clip: bn2_walk-turn-left_normal_005, time: 1.0, offset: 1.0}
         - {clip: bn2_walk-turn-left_normal_005, time: 2.0, offset: 1.0}
-        - {clip: bn2_walk-turn-left_normal_005, time: 3.0, offset: 1.0}
     terminate: {kind: schedule_complete}
   - name: headset
     skill: vr_tracking
     initialization: {from_previous: true, memory: keep}
-    condition: {clip: bn2_walk_normal_001, align: character}
+    condition: {clip: bn2_walk-turn-left_normal_005, start: 2.0, align: character}
     terminate: {kind: schedule_complete}

@@ -229,3 +229,10 @@ def test_unmappable_inbetweening_sentence():
                  'Terminate: End when the last keyframe is reached.\n')
     assert msg == ("task.md:2: 'Reach the frames at 1 and 2 seconds of the clip \"dm_backflip\".': say how far apart the frames are "
                    "(', <dt> seconds apart')")
+
+
+def test_a_vr_unit_can_start_later_in_its_clip():
+    text = ('**VR Tracking Skill: Out of the turn.**\nCondition: Follow the head and hands of the clip "bn2_walk-turn-left_normal_005" '
+            'from 2 seconds, aligned to the character.\nTerminate: End when the clip has played to the end.\n')
+    [unit] = plan_offline(text, name="vr").units
+    assert unit.name == "out_of_the_turn" and unit.condition.start == 2.0 and unit.condition.align == "character"

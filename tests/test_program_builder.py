@@ -123,8 +123,8 @@ def demo_tracking() -> Program:
 
 def demo_skills() -> Program:
     b = ProgramBuilder("demo_skills", description="A humanoid waves (tracking), raises both hands and waves its right hand while "
-                       "standing (text to motion), walks off (tracking), walks a left turn through four keyframes (motion "
-                       "in-betweening), then walks following a headset's head and hands (VR tracking).")
+                       "standing (text to motion), walks off (tracking), walks a left turn through three keyframes (motion "
+                       "in-betweening), then walks out of the turn following a headset's head and hands (VR tracking).")
     wave = "bn2_wave-both-hands_normal_001"
     b.tracking(wave, name="wave", init=spawn(pose=clip_frame(wave, 0.0)), until=schedule_complete())
     b.text_to_motion("a person raises both hands", name="raise_hands", init=from_previous(memory="keep"), until=duration(3))
@@ -132,9 +132,9 @@ def demo_skills() -> Program:
                      init=from_previous(memory="keep"), until=duration(3))
     b.tracking("bn2_walk_normal_001", name="walk", init=from_previous(memory="keep"), until=schedule_complete())
     turn = "bn2_walk-turn-left_normal_005"
-    b.inbetweening(*(keyframe(turn, t, 0.5 if t == 0 else 1.0) for t in (0.0, 1.0, 2.0, 3.0)), name="keyframed_turn",
+    b.inbetweening(*(keyframe(turn, t, 0.5 if t == 0 else 1.0) for t in (0.0, 1.0, 2.0)), name="keyframed_turn",
                    init=from_previous(memory="keep"), until=schedule_complete())
-    b.vr_tracking("bn2_walk_normal_001", align="character", name="headset", init=from_previous(memory="keep"), until=schedule_complete())
+    b.vr_tracking(turn, start=2.0, align="character", name="headset", init=from_previous(memory="keep"), until=schedule_complete())
     return b.build()
 
 

@@ -87,8 +87,8 @@ FORMS: dict[str, list[str]] = {
     "text_to_motion": ['Set (or switch) the language embedding (or text prompt) to "<text>".', 'Set both prompts to "<text>".',
                        'Set the arm prompt to "<text>" and the body prompt to "<text>".'],
     "tracking": ['Track the clip "<clip id>".'],
-    "vr_tracking": ['Follow the head and hands of the clip "<clip id>"[, aligned to the character (or the world)].',
-                    'Follow the recorded head and hands in the file "<path>"[, aligned to the character (or the world)].'],
+    "vr_tracking": ['Follow the head and hands of the clip "<clip id>" [from <N> seconds][, aligned to the character (or the world)].',
+                    'Follow the recorded head and hands in the file "<path>" [from <N> seconds][, aligned to the character (or the world)].'],
     "inbetweening": ['Reach the frames at <t1>, <t2>, ... and <tn> seconds of the clip "<clip id>", <dt> seconds apart'
                      '[, the first after <d0> seconds] (the first is <dt> seconds after the unit start by default).'],
     "pick_and_place": ["Reuse the same pick-up, carry-to, and put-down procedure for <box> by providing the <box> position, "
@@ -415,9 +415,11 @@ class _Planner:
     def vr_tracking(self, block: Block) -> None:
         s, m = self._form(block, "vr_tracking", "VR-tracking",
                           r'follow the (?:recorded )?head and (?:both )?hands (?:of the (?:reference )?(?P<clip>clip)|in the (?:recorded )?file) '
-                          r'"q"(?:,? aligned (?:to|with) the (?P<align>character|world))?')
+                          rf'"q"(?: from (?P<start>{_NUM}) seconds?)?(?:,? aligned (?:to|with) the (?P<align>character|world))?')
         source = s.quoted[0]
         condition = {"clip": source} if m["clip"] else {"file": source}
+        if m["start"]:
+            condition["start"] = float(m["start"])
         if m["align"]:
             condition["align"] = m["align"]
         self._labelled_unit(block, "vr_tracking", condition, source if m["clip"] else Path(source).stem)
