@@ -126,3 +126,15 @@ def test_hold_root_mode_follows_a_clip_through_its_pd_targets():
     assert err.max() < 0.08
     # The simulated shoulder hinge lags but tracks its target.
     assert np.corrcoef(sim_q[:, 7 + 42], ref_q[:, 7 + 42])[0, 1] > 0.95
+
+
+def test_assign_overwrites_the_chosen_rows_of_every_field():
+    model = SimModel()
+    state, other = standing(model, 4, seed=1), standing(model, 2, seed=2)
+    rows = torch.tensor([False, True, False, True])
+    before = state.select(~rows)
+    state.assign(rows, other)
+    for name in ("root_pos", "root_rot", "root_vel", "root_angvel", "hinge_pos", "hinge_vel"):
+        torch.testing.assert_close(getattr(state, name)[rows], getattr(other, name))
+        torch.testing.assert_close(getattr(state, name)[~rows], getattr(before, name))
+    assert state.object_pos is None

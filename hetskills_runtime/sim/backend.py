@@ -48,6 +48,13 @@ class HumanoidState:
     def select(self, index: Tensor) -> "HumanoidState":
         return HumanoidState(**{f.name: (None if getattr(self, f.name) is None else getattr(self, f.name)[index]) for f in fields(self)})
 
+    def assign(self, index: Tensor, other: "HumanoidState") -> None:
+        """Overwrite the rows ``index`` of every humanoid field (and the object fields both states carry) by ``other``'s, in place."""
+        for f in fields(self):
+            mine, theirs = getattr(self, f.name), getattr(other, f.name)
+            if mine is not None and theirs is not None:
+                mine[index] = theirs
+
 
 @dataclass
 class SimReadout:

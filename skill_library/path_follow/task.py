@@ -37,7 +37,7 @@ from torch import Tensor
 from hetskills_runtime.character import rotations as R
 from hetskills_runtime.character.skeleton import part_dof_indices
 from hetskills_runtime.env.task import EpisodeStart, NoEpisodeMemory, TaskStep
-from hetskills_runtime.motion.library import MotionLibrary
+from hetskills_runtime.motion.library import Manifest, MotionLibrary
 from hetskills_runtime.sim.backend import HumanoidState, reference_to_sim_state
 from hetskills_runtime.sim.observations import PROPRIO_DIM, proprioception, select_bodies
 from skill_library.text_to_motion.history import StateHistory, preceding_frames
@@ -48,7 +48,6 @@ __all__ = ["PathFollowTask", "PathFollowTaskConfig", "path_observation", "arc_le
 
 _PARTS5 = part_dof_indices(5)
 LEG_DOFS = sorted(_PARTS5["left_leg"] + _PARTS5["right_leg"])  # 24 hinges
-_STATE_FIELDS = ("root_pos", "root_rot", "root_vel", "root_angvel", "hinge_pos", "hinge_vel")
 
 
 @dataclass
@@ -187,13 +186,12 @@ class PathFollowTask(NoEpisodeMemory):
                               base.hinge_pos, base.hinge_vel)
         now = standing_proprioception(n, env.model.standing_height)  # heading-frame features: the same for every heading
         frames = now[:, None].expand(-1, cfg.history_window, -1).clone()
-        moving = torch.rand(n, generator=g) < cfg.moving_start_probability
-        if "heading" in options or "points" in options:
-            moving[:] = False  # a start the caller fixed
+        moving = torch.zeros(n, dtype=torch.bool)
+        if cfg.moving_start_probability > 0 and not ("heading" in options or "points" in options):  # else a start the caller fixed
+            moving = torch.rand(n, generator=g) < cfg.moving_start_probability
         if moving.any():
             walk, walk_now, walk_frames = self.moving_starts(int(moving.sum()))
-            for name in _STATE_FIELDS:
-                getattr(state, name)[moving] = getattr(walk, name)
+            state.assign(moving, walk)
             heading[moving] = R.heading_angle(walk.root_rot)
             now[moving], frames[moving] = walk_now, walk_frames
         points = torch.as_tensor(options["points"]).float() if "points" in options else self.draw_paths(state.root_pos[:, :2], heading)
@@ -245,7 +243,6 @@ class PathFollowTask(NoEpisodeMemory):
 def walking_library(content: list[str], folder=None) -> MotionLibrary:
     """The train clips of the library (default: the built one) whose content is one of ``content``."""
     from hetskills_runtime.motion.build import default_library_dir
-    from hetskills_runtime.motion.library import Manifest
 
     folder = folder or default_library_dir()
     wanted = set(content)

@@ -154,8 +154,7 @@ class TextToMotionTask(NoEpisodeMemory):
         neutral = modes == 3
         if neutral.any():
             standing = neutral_state(int(neutral.sum()), env.model.standing_height)
-            for name in ("root_pos", "root_rot", "root_vel", "root_angvel", "hinge_pos", "hinge_vel"):
-                getattr(state, name)[neutral] = getattr(standing, name)
+            state.assign(neutral, standing)
         now = proprioception(start_ref.body_pos, start_ref.body_rot, start_ref.body_vel, start_ref.body_angvel)
         if neutral.any():
             now[neutral] = standing_proprioception(int(neutral.sum()), env.model.standing_height)
