@@ -102,6 +102,22 @@ def test_a_neutral_start_stands_at_the_origin_and_the_clip_comes_to_it(library):
     env.close()
 
 
+def test_training_draws_neutral_starts_at_their_share_and_refuses_shares_over_one(library):
+    env = make_env(library, n=400, rsi_probability=0.5, rmi_probability=0.2, neutral_probability=0.2)
+    env.reset()
+    modes = env.episode["mode"]
+    share = [(modes == k).float().mean().item() for k in range(4)]
+    assert share[3] == pytest.approx(0.2, abs=0.06) and share[0] == pytest.approx(0.1, abs=0.05)
+    neutral = (modes == 3).nonzero().flatten()
+    assert (env.time[neutral] == 0).all()  # the target clip from its first frame, brought to the standing character
+    torch.testing.assert_close(env.task.refs[0].root_pos[neutral, :2], env.readout.body_pos[neutral, 0, :2], atol=1e-3, rtol=0)
+    env.close()
+    with pytest.raises(ValueError, match="add up to at most 1"):
+        TextToMotionTaskConfig(rsi_probability=0.7, rmi_probability=0.2, neutral_probability=0.2)
+    with pytest.raises(ValueError, match="task.neutral_probability"):
+        TextToMotionTaskConfig(neutral_probability=-0.1)
+
+
 def test_stage_two_trains_resumes_and_refuses_another_decoder(library, tmp_path):
     from training.stages.text_to_motion import TextToMotionStage, load_t2m_config
 

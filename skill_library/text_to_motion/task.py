@@ -8,8 +8,11 @@ goal frames). How an episode starts:
 - ``rsi`` (p = 0.7): a uniform frame of the target clip, with the clip's own preceding frames as history;
 - ``rmi`` (p = 0.2): the terminal frame of another clip, with the end of that clip as history, and the
   target clip from its first frame;
-- ``first`` (otherwise): the target clip's first frame, the history that frame repeated;
-- ``neutral`` (evaluation only, asked for by ``options["mode"]``): the standing pose at the origin.
+- ``neutral`` (p = ``neutral_probability``, 0 by default; and evaluation's neutral column): the standing
+  rest pose, at rest, with that pose repeated as history, and the target clip from its first frame. A
+  downstream task or a program's first unit starts there, so a prior that is to walk from a standing
+  start has to have been taught it;
+- ``first`` (otherwise): the target clip's first frame, the history that frame repeated.
 
 The target clip is turned and moved so that its reference starts where and facing how the
 character starts (position and heading), so the teacher's labels are meaningful; its furniture
@@ -46,6 +49,7 @@ MODES = ("first", "rsi", "rmi", "neutral")
 class TextToMotionTaskConfig:
     rsi_probability: float = 0.7
     rmi_probability: float = 0.2
+    neutral_probability: float = 0.0
     termination_distance: float = TERMINATION_DISTANCE  # m, any body against the aligned reference
     future_frames: int = FUTURE_FRAMES  # the teacher's K
     history_window: int = 60  # control steps of history kept (2 s)
@@ -53,6 +57,16 @@ class TextToMotionTaskConfig:
     init_height_offset: float = 0.01
     end_at_clip_end: bool = True
     reward: TrackingRewardConfig = TrackingRewardConfig()
+
+    def __post_init__(self) -> None:
+        shares = {"rsi_probability": self.rsi_probability, "rmi_probability": self.rmi_probability,
+                  "neutral_probability": self.neutral_probability}
+        for name, p in shares.items():
+            if not 0.0 <= p <= 1.0:
+                raise ValueError(f"task.{name}: expected a probability in [0, 1], got {p}")
+        if sum(shares.values()) > 1.0 + 1e-9:
+            raise ValueError(f"task: rsi_probability + rmi_probability + neutral_probability = {sum(shares.values()):g}; "
+                             "they share one draw and must add up to at most 1 (the rest start on the first frame)")
 
 
 @dataclass
@@ -120,10 +134,14 @@ class TextToMotionTask(NoEpisodeMemory):
 
     # -- episodes --------------------------------------------------------------------------
     def _modes(self, n: int) -> Tensor:
-        """0 first, 1 rsi, 2 rmi per env (index into MODES)."""
+        """0 first, 1 rsi, 2 rmi, 3 neutral per env (index into MODES)."""
         u = torch.rand(n, generator=self.env.generator)
         cfg = self.cfg
-        return torch.where(u < cfg.rmi_probability, 2, torch.where(u < cfg.rmi_probability + cfg.rsi_probability, 1, 0))
+        rmi, rsi, neutral = cfg.rmi_probability, cfg.rsi_probability, cfg.neutral_probability
+        modes = torch.where(u < rmi, 2, torch.where(u < rmi + rsi, 1, 0))
+        if neutral > 0:  # drawn above the other three, so a config without it draws exactly as before
+            modes = torch.where((u >= rmi + rsi) & (u < rmi + rsi + neutral), 3, modes)
+        return modes
 
     def start(self, ids: Tensor, options: dict | None) -> EpisodeStart:
         env, lib, options, n = self.env, self.library, options or {}, len(ids)
