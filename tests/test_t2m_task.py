@@ -118,6 +118,21 @@ def test_training_draws_neutral_starts_at_their_share_and_refuses_shares_over_on
         TextToMotionTaskConfig(neutral_probability=-0.1)
 
 
+def test_a_neutral_start_is_not_ended_by_the_distance_check_within_its_grace(library):
+    """A real clip's lowered arms are 0.6-0.8 m from the rest pose's; this test's reference holds the rest pose,
+    so a check of 0 m (every step fails it) stands in: without the grace the episode ends at its first step."""
+    for grace, ended_at_once in ((0.0, True), (0.5, False)):
+        env = make_env(library, n=2, termination_distance=0.0, neutral_grace_seconds=grace)
+        env.reset(None, {"clip": torch.tensor([0, 1]), "mode": "neutral"})
+        _, _, terminated, _, _ = env.step(torch.zeros(2, 69))
+        assert bool(terminated.all()) is ended_at_once
+        if not ended_at_once:  # after the grace the check applies again
+            for _ in range(int(0.5 / env.dt)):
+                _, _, terminated, _, _ = env.step(torch.zeros(2, 69))
+            assert terminated.all()
+        env.close()
+
+
 def test_stage_two_trains_resumes_and_refuses_another_decoder(library, tmp_path):
     from training.stages.text_to_motion import TextToMotionStage, load_t2m_config
 

@@ -51,6 +51,9 @@ class TextToMotionTaskConfig:
     rmi_probability: float = 0.2
     neutral_probability: float = 0.0
     termination_distance: float = TERMINATION_DISTANCE  # m, any body against the aligned reference
+    # A neutral start holds its arms out, 0.6-0.8 m from where a clip's hands are: the distance check
+    # would end the episode at its first step. It starts after this grace (s) for those episodes.
+    neutral_grace_seconds: float = 1.0
     future_frames: int = FUTURE_FRAMES  # the teacher's K
     history_window: int = 60  # control steps of history kept (2 s)
     history_frames: int = 6  # frames of it the student sees
@@ -221,6 +224,8 @@ class TextToMotionTask(NoEpisodeMemory):
         self.refs = self._references(env.episode["clip"], env.time, self.yaw, self.shift)
         reward, terms, worst, mean = tracking_reward_and_errors(self.cfg.reward, r, self.refs[0], actions, prev_action)
         terminated = worst > self.cfg.termination_distance
+        if self.cfg.neutral_grace_seconds > 0:
+            terminated &= ~((env.episode["mode"] == 3) & (env.time < self.cfg.neutral_grace_seconds))
         truncated = env.time >= self.library.durations[env.episode["clip"]] - 1e-6
         if not self.cfg.end_at_clip_end:
             truncated = torch.zeros_like(truncated)
