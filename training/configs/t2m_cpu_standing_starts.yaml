@@ -1,6 +1,8 @@
 # Stage 2 fine-tune on the 2-core CPU: the shipped text-to-motion student (t2m_cpu.yaml, iteration 3135) trained
 # on with a quarter of its episodes started from the neutral standing pose (task.neutral_probability), the
-# target clip from its first frame brought to the standing character. The shipped student stands for every
+# target clip from its first frame brought to the standing character; their distance check starts after
+# task.neutral_grace_seconds (1 s; the rest pose's arms are out, and without it 101 of 113 such episodes ended at
+# their first step). The shipped student stands for every
 # locomotion prompt from that pose (docs/text_to_motion.md), and path follow and a program's first unit
 # start there. Everything else as t2m_cpu.yaml: the 597 train clips the teacher tracks, 128 environments,
 # the teacher labelling every step, one pass in 16 minibatches of 256, Adam 1e-4, one update thread.
