@@ -1,4 +1,4 @@
-# Stage 2 fine-tune on the 2-core CPU: the shipped text-to-motion student (t2m_cpu.yaml, iteration 3135) trained
+# Stage 2 fine-tune on the 2-core CPU: the text-to-motion student of t2m_cpu.yaml (iteration 3135) trained
 # on with a quarter of its episodes started from the neutral standing pose (task.neutral_probability), the
 # target clip from its first frame brought to the standing character; their distance check starts after
 # task.neutral_grace_seconds (1 s; the rest pose's arms are out, and without it 101 of 113 such episodes ended at
@@ -13,4 +13,4 @@ model:
   encoder: {num_parts: 2, latent_dim: 64, token_dim: 128, layers: 2, heads: 4, feedforward: 256}
 algorithm: {steps_per_env: 32, epochs: 1, minibatches: 16, update_fraction: 1.0, lr: 1.0e-4, lambda_mr: 1.0e-3, lambda_ar: 5.0e-3, ar_phi: 0.99}
 runner: {iterations: 100000, checkpoint_minutes: 5, update_threads: 1, out: runs/t2m_standing_starts,
-         resume_from: training/checkpoints/t2m_cpu.pt}  # starts from the shipped student's resume point
+         resume_from: training/checkpoints/t2m_standing_starts_cpu.pt}  # the shipped fine-tune (iteration 4432); it began at t2m_cpu.pt (3135)
