@@ -103,7 +103,8 @@ def test_the_command_renders_the_first_episodes_as_a_grid_video(skills, tmp_path
     res = CliRunner().invoke(app, ["eval", "task", "strike", "--episodes", "3", "--num-envs", "2", "--max-seconds", "0.3",
                                    "--skills", str(skills), "--json", str(out), "--video", str(mp4), "--video-episodes", "2"])
     assert res.exit_code == 0, res.output
-    assert f"wrote {mp4} (2 episodes" in res.output.replace("\n", "")
+    squeezed = "".join(res.output.split())  # rich wraps the line at the terminal's width, at a space or inside the path
+    assert f"wrote{mp4}(2episodes" in squeezed
     lengths = [e["length"] for e in json.loads(out.read_text())["episode_results"][:2]]
     reader = imageio.get_reader(mp4, format="FFMPEG")
     try:
