@@ -40,7 +40,8 @@ def skills(tmp_path_factory):
     from training.stages.pick_place import load_pick_place_config, pick_place_stage
 
     for task in ("pick_up", "carry_to"):  # carry_to: its manifest builds the env
-        cfg = load_pick_place_config(task, f"training/configs/{task}_cpu.yaml", {**common, "runner.out": str(tmp / task)})
+        cfg = load_pick_place_config(task, f"training/configs/{task}_cpu.yaml", {**common, "runner.out": str(tmp / task),
+                                                                                   "runner.resume_from": ""})
         pick_place_stage(task, cfg, prior=tiny_prior(), encode=fake_encode).export(root)
     return root
 

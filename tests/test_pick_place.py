@@ -200,7 +200,8 @@ def _stage(tmp_path, task="pick_up"):
 
     skills = export_untrained_tracking(tmp_path / "skills", seed=0)
     overrides = {"env.num_envs": 2, "algorithm.steps_per_env": 4, "algorithm.minibatches": 2, "model.critic_hidden": [16],
-                 "model.hidden": [16], **TINY_TASK, "skills": str(skills), "runner.out": str(tmp_path / "run")}
+                 "model.hidden": [16], **TINY_TASK, "skills": str(skills), "runner.out": str(tmp_path / "run"),
+                 "runner.resume_from": ""}  # the config resumes from the committed run, whose networks are full size
     cfg = load_pick_place_config(task, f"training/configs/{task}_cpu.yaml", overrides)
     return pick_place_stage(task, cfg, prior=tiny_prior(), encode=fake_encode), skills
 
