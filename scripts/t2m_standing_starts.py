@@ -1,14 +1,15 @@
 """Does the text-to-motion skill start moving from a standing start? Per prompt: the pelvis's horizontal
 travel and speed when the skill follows it from the neutral standing pose (where a program's first unit,
-path follow and strike start), over several episodes.
+path follow and strike start).
 
 Each prompt runs from the neutral pose (``TextToMotionTask``'s ``neutral`` start, no reference shown
-to the policy) for ``--seconds``; the episodes differ by the simulation's seed only through their
-actions (the policy is deterministic), so ``--episodes`` mostly tells whether a start is stable. Prints
-and writes (``--json``) per prompt: mean travel (m, start to end, horizontal), mean speed over the last
-half (m/s), the share of episodes that travelled more than 1 m, and falls (pelvis below 0.5 m).
+to the policy) for ``--seconds``. The policy and the simulation are deterministic and every start is the
+same, so each prompt is one rollout: ``--episodes`` above 1 repeats it (a check that it is repeatable), it
+does not sample. Prints and writes (``--json``) per prompt: travel (m, start to end, horizontal), speed
+over the last half (m/s), whether it travelled more than 1 m, the heading change, and falls (pelvis
+below 0.5 m).
 
-    python scripts/t2m_standing_starts.py [--skills DIR] [--seconds 4] [--episodes 4] [--json FILE] [PROMPT ...]
+    python scripts/t2m_standing_starts.py [--skills DIR] [--seconds 4] [--episodes 1] [--json FILE] [PROMPT ...]
 
 Default prompts: the paper's walk and run and its three path-follow prompts; the library's own captions
 of the walk-and-turn clips ("... then turns to the left / right"); walking backwards; and two in-place
@@ -102,7 +103,7 @@ def main() -> None:
     parser.add_argument("prompts", nargs="*", default=list(DEFAULT_PROMPTS))
     parser.add_argument("--skills", type=Path, default=None, help="skill folder with shared_decoder + text_to_motion (default: the shipped skills)")
     parser.add_argument("--seconds", type=float, default=4.0)
-    parser.add_argument("--episodes", type=int, default=4)
+    parser.add_argument("--episodes", type=int, default=1, help="repeats of each rollout (identical: a repeatability check)")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
     torch.set_num_threads(1)

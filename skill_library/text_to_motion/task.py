@@ -43,6 +43,7 @@ from skill_library.tracking.task import place_furniture, restart_references, row
 from .history import StateHistory, preceding_frames
 
 MODES = ("first", "rsi", "rmi", "neutral")
+NEUTRAL = MODES.index("neutral")
 
 
 @dataclass
@@ -141,10 +142,8 @@ class TextToMotionTask(NoEpisodeMemory):
         u = torch.rand(n, generator=self.env.generator)
         cfg = self.cfg
         rmi, rsi, neutral = cfg.rmi_probability, cfg.rsi_probability, cfg.neutral_probability
-        modes = torch.where(u < rmi, 2, torch.where(u < rmi + rsi, 1, 0))
-        if neutral > 0:  # drawn above the other three, so a config without it draws exactly as before
-            modes = torch.where((u >= rmi + rsi) & (u < rmi + rsi + neutral), 3, modes)
-        return modes
+        # One draw, consecutive bands: with neutral_probability 0 its band is empty and the draw is as before.
+        return torch.where(u < rmi, 2, torch.where(u < rmi + rsi, 1, torch.where(u < rmi + rsi + neutral, NEUTRAL, 0)))
 
     def start(self, ids: Tensor, options: dict | None) -> EpisodeStart:
         env, lib, options, n = self.env, self.library, options or {}, len(ids)
@@ -172,7 +171,7 @@ class TextToMotionTask(NoEpisodeMemory):
         state = reference_to_sim_state(start_ref, self.cfg.init_height_offset)
         state = HumanoidState(*(t.clone() for t in (state.root_pos, state.root_rot, state.root_vel, state.root_angvel,
                                                     state.hinge_pos, state.hinge_vel)))
-        neutral = modes == 3
+        neutral = modes == NEUTRAL
         if neutral.any():
             standing = neutral_state(int(neutral.sum()), env.model.standing_height)
             state.assign(neutral, standing)
@@ -225,7 +224,7 @@ class TextToMotionTask(NoEpisodeMemory):
         reward, terms, worst, mean = tracking_reward_and_errors(self.cfg.reward, r, self.refs[0], actions, prev_action)
         terminated = worst > self.cfg.termination_distance
         if self.cfg.neutral_grace_seconds > 0:
-            terminated &= ~((env.episode["mode"] == 3) & (env.time < self.cfg.neutral_grace_seconds))
+            terminated &= ~((env.episode["mode"] == NEUTRAL) & (env.time < self.cfg.neutral_grace_seconds))
         truncated = env.time >= self.library.durations[env.episode["clip"]] - 1e-6
         if not self.cfg.end_at_clip_end:
             truncated = torch.zeros_like(truncated)
