@@ -12,7 +12,7 @@
   last layer initialised at zero so training starts on the pure mixture);
   ``z_hat_p = sum_m alpha_p^m z_p^m + R_p``. With ``use_prior=False`` (the no-prior ablation) there are no
   gates and ``z_hat_p = R_p`` alone (same residual sizes); the prior is then never evaluated.
-* :class:`LanguageGuidedPolicy`: prior + mixture + frozen shared decoder. ``forward(obs)`` returns
+* :class:`LanguageGuidedPolicy`: prior + mixture + frozen shared decoder. ``forward(obs[, prior_candidates])`` returns
   ``(z_hat, z_hat)`` (the mean latent, all parts concatenated, twice: PPO's "action mean" and the
   regularised latents), since stage 4 explores in latent space; :meth:`decode` turns a sampled
   latent into PD targets.
@@ -154,12 +154,26 @@ class LanguageGuidedPolicy(nn.Module):
         self.mixture.train(mode)
         return self
 
-    def latents(self, obs: Mapping[str, Tensor]) -> tuple[Tensor, dict[str, Tensor]]:
-        z, alpha = self.mixture(obs, self.prior(obs) if self.mixture.use_prior else None)
+    def prior_candidates(self, obs: Mapping[str, Tensor]) -> Tensor | None:
+        """The frozen prior's candidates, flat ``(N, parts * M * latent)`` (parts in order); None without the prior.
+        Frozen, so a rollout computes them once and PPO's update takes them back (:meth:`forward`)."""
+        if not self.mixture.use_prior:
+            return None
+        z = self.prior(obs)
+        return torch.cat([z[p].flatten(1) for p in self.part_names], dim=-1)
+
+    def latents(self, obs: Mapping[str, Tensor], prior_candidates: Tensor | None = None) -> tuple[Tensor, dict[str, Tensor]]:
+        """``prior_candidates``: what :meth:`prior_candidates` gave for these rows (None: evaluate the prior here)."""
+        candidates = None
+        if self.mixture.use_prior:
+            flat = self.prior_candidates(obs) if prior_candidates is None else prior_candidates
+            parts = flat.reshape(flat.shape[0], self.num_parts, self.prior.num_branches, self.latent_dim)
+            candidates = {p: parts[:, i] for i, p in enumerate(self.part_names)}
+        z, alpha = self.mixture(obs, candidates)
         return torch.cat([z[p] for p in self.part_names], dim=-1), alpha
 
-    def forward(self, obs: Mapping[str, Tensor]) -> tuple[Tensor, Tensor]:
-        z, _ = self.latents(obs)
+    def forward(self, obs: Mapping[str, Tensor], prior_candidates: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        z, _ = self.latents(obs, prior_candidates)
         return z, z
 
     @torch.no_grad()

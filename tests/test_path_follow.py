@@ -154,6 +154,34 @@ def test_the_stage_trains_only_the_gates_and_residuals_over_the_frozen_prior_and
         assert torch.equal(x, y)
 
 
+def test_the_update_reuses_the_prior_candidates_of_the_rollout_and_gives_what_recomputing_them_gives(tmp_path):
+    from training.stages.path_follow import PathFollowStage, load_path_follow_config
+
+    skills = export_untrained_tracking(tmp_path / "skills", seed=0)
+    cfg = load_path_follow_config("training/configs/path_follow_cpu.yaml", {**TINY, "skills": str(skills), "runner.out": str(tmp_path / "run")})
+    stage = PathFollowStage(cfg, prior=tiny_prior(), encode=fake_encode)
+    prior, calls = stage.policy.prior, []
+    forward = prior.forward
+
+    def counted(obs):
+        calls.append(obs["proprioception"].shape[0])
+        return forward(obs)
+
+    prior.forward = counted
+    stage.train(1)
+    steps, envs = cfg.algorithm.steps_per_env, cfg.env.num_envs
+    assert calls == [envs] * steps  # once per rollout step; none in the 4 epochs x 2 minibatches of the update
+    stored = stage.ppo.storage.policy_inputs["prior_candidates"]
+    assert stored.shape == (steps, envs, 2 * 3 * 64)
+    obs = stage.ppo.storage.flat_observations()
+    with torch.no_grad():
+        z_cached, _ = stage.policy(obs, stored.flatten(0, 1))
+        z_recomputed, _ = stage.policy(obs)
+    torch.testing.assert_close(z_cached, z_recomputed)
+    with pytest.raises(KeyError, match="prior_candidates"):
+        stage.ppo.storage.add(obs.rows(slice(0, envs)), *[torch.zeros(envs)] * 7)
+
+
 def test_the_stage_refuses_a_prior_with_another_history(tmp_path):
     from training.stages.path_follow import PathFollowStage, load_path_follow_config
 

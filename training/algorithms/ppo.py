@@ -70,10 +70,16 @@ def value_loss(values: Tensor, returns: Tensor) -> Tensor:
 
 
 class RolloutStorage:
-    """T steps of N environments; ``obs_sizes`` names the observation groups (or one int: a flat ``obs``)."""
+    """T steps of N environments; ``obs_sizes`` names the observation groups (or one int: a flat ``obs``).
 
-    def __init__(self, steps: int, num_envs: int, obs_sizes: dict[str, int] | int, action_dim: int, latent_dim: int):
+    ``policy_inputs`` (name -> size): per-step tensors the policy computed while acting and takes again, as keyword
+    arguments, in the update, so that nothing fixed during the rollout is recomputed per minibatch (stage 4's frozen
+    language-prior candidates)."""
+
+    def __init__(self, steps: int, num_envs: int, obs_sizes: dict[str, int] | int, action_dim: int, latent_dim: int,
+                 policy_inputs: dict[str, int] | None = None):
         self.steps, self.num_envs = steps, num_envs
+        self.policy_inputs = {k: torch.zeros(steps, num_envs, size) for k, size in (policy_inputs or {}).items()}
         self.observations = ObservationBuffer(steps, num_envs, obs_sizes)
         self.actions = torch.zeros(steps, num_envs, action_dim)
         self.log_probs = torch.zeros(steps, num_envs)
@@ -86,9 +92,14 @@ class RolloutStorage:
         self.advantages = torch.zeros(steps, num_envs)
         self.step = 0
 
-    def add(self, obs, actions, log_probs, values, rewards, dones, prev_latents, has_prev) -> None:
+    def add(self, obs, actions, log_probs, values, rewards, dones, prev_latents, has_prev, policy_inputs=None) -> None:
+        given = policy_inputs or {}
+        if set(given) != set(self.policy_inputs):
+            raise KeyError(f"policy inputs {sorted(given)} given, the storage keeps {sorted(self.policy_inputs)}")
         t = self.step
         self.observations.put(t, obs)
+        for name, value in given.items():
+            self.policy_inputs[name][t] = value
         self.actions[t], self.log_probs[t], self.values[t] = actions, log_probs, values
         self.rewards[t], self.dones[t], self.prev_latents[t], self.has_prev[t] = rewards, dones, prev_latents, has_prev
         self.step += 1
@@ -119,6 +130,7 @@ class RolloutStorage:
         adv = self.advantages.flatten()
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
         obs = self.flat_observations()
+        inputs = {name: value.flatten(0, 1) for name, value in self.policy_inputs.items()}
         flat = {
             "actions": self.actions.flatten(0, 1), "log_probs": self.log_probs.flatten(),
             "returns": self.returns.flatten(), "advantages": adv, "prev_latents": self.prev_latents.flatten(0, 1),
@@ -127,7 +139,8 @@ class RolloutStorage:
         size = total // count
         for k in range(count):
             idx = order[k * size : (k + 1) * size]
-            yield {"obs": select(obs, idx), **{name: value[idx] for name, value in flat.items()}}
+            yield {"obs": select(obs, idx), "policy_inputs": {name: value[idx] for name, value in inputs.items()},
+                   **{name: value[idx] for name, value in flat.items()}}
 
 
 def ppo_update(
@@ -140,7 +153,7 @@ def ppo_update(
     generator: torch.Generator,
     regularisers: Sequence[Regulariser] | None = None,
 ) -> dict[str, float]:
-    """``policy(obs) -> (mean action, latents (N, parts*latent))``; ``critic(obs) -> (N,)``.
+    """``policy(obs, **policy_inputs) -> (mean action, latents (N, parts*latent))``; ``critic(obs) -> (N,)``.
 
     ``regularisers`` (None: stage 1's ``L_mr``, ``L_ar`` from ``cfg``) are added to the policy loss
     and logged by name.
@@ -152,7 +165,7 @@ def ppo_update(
     batches = 0
     for _ in range(cfg.epochs):
         for mb in storage.minibatches(cfg.minibatches, generator):
-            mean, z = policy(mb["obs"])
+            mean, z = policy(mb["obs"], **mb["policy_inputs"])
             log_prob = gaussian_log_prob(mb["actions"], mean, cfg.action_log_std)
             policy_loss, ratio = clipped_surrogate_loss(log_prob, mb["log_probs"], mb["advantages"], cfg.clip)
             latents = LatentBatch.from_flat(z, mb["prev_latents"], mb["has_prev"], num_parts)
@@ -209,7 +222,7 @@ class PPO:
 
     def __init__(self, policy: nn.Module, critic: nn.Module, cfg: PPOConfig, num_envs: int, obs_sizes: dict[str, int] | int,
                  action_dim: int, latent_dim: int, generator: torch.Generator, world: int = 1,
-                 regularisers: Sequence[Regulariser] | None = None, after_update=None):
+                 regularisers: Sequence[Regulariser] | None = None, after_update=None, policy_inputs: dict[str, int] | None = None):
         self.cfg, self.policy, self.critic, self.generator = cfg, policy, critic, generator
         self.policy_ddp = DistributedDataParallel(policy) if world > 1 else policy
         self.critic_ddp = DistributedDataParallel(critic) if world > 1 else critic
@@ -219,7 +232,7 @@ class PPO:
         self.critic_opt = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr)
         self.regularisers = regularisers
         self.after_update = after_update
-        self.storage = RolloutStorage(cfg.steps_per_env, num_envs, obs_sizes, action_dim, latent_dim)
+        self.storage = RolloutStorage(cfg.steps_per_env, num_envs, obs_sizes, action_dim, latent_dim, policy_inputs)
         self.std = float(torch.exp(torch.tensor(cfg.action_log_std)))
         self.prev_z = torch.zeros(num_envs, latent_dim)
         self.has_prev = torch.zeros(num_envs)
@@ -232,7 +245,7 @@ class PPO:
         log_prob = gaussian_log_prob(action, mean, self.cfg.action_log_std)
         value = self.critic(obs)
         prev_z = torch.where(self.has_prev[:, None] > 0, self.prev_z, z)
-        self._pending = (obs, action, log_prob, value, z, prev_z)
+        self._pending = (obs, action, log_prob, value, z, prev_z, {})
         return action
 
     @torch.no_grad()
@@ -240,7 +253,7 @@ class PPO:
         """Stores the step ``act`` prepared; a truncated episode bootstraps from the value of its last state."""
         if self._pending is None:
             raise RuntimeError("process_env_step() before act()")
-        (obs, action, log_prob, value, z, prev_z), self._pending = self._pending, None
+        (obs, action, log_prob, value, z, prev_z, policy_inputs), self._pending = self._pending, None
         reward = reward.clone()
         if truncated.any():
             ids = info["done_ids"]
@@ -248,7 +261,7 @@ class PPO:
             rows = truncated[ids]
             reward[ids[rows]] += self.cfg.gamma * self.critic(select(final, rows))
         done = terminated | truncated
-        self.storage.add(obs, action, log_prob, value, reward, done.float(), prev_z, self.has_prev)
+        self.storage.add(obs, action, log_prob, value, reward, done.float(), prev_z, self.has_prev, policy_inputs)
         self.prev_z = z
         self.has_prev = (~done).float()
 

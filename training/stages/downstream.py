@@ -93,6 +93,9 @@ class LatentPPO(PPO):
     gets ``policy.decode(obs, z)``. The log std follows :func:`latent_log_std` of the iterations done."""
 
     def __init__(self, *args, exploration: LatentExplorationConfig, **kwargs):
+        policy = args[0] if args else kwargs["policy"]
+        if policy.mixture.use_prior:  # the frozen prior's candidates: computed once per rollout step, reused by every minibatch
+            kwargs["policy_inputs"] = {"prior_candidates": policy.num_parts * policy.prior.num_branches * policy.latent_dim}
         super().__init__(*args, **kwargs)
         self.cfg = dataclasses.replace(self.cfg)  # its log std moves; the caller's config stays as given
         self.exploration = exploration
@@ -105,12 +108,14 @@ class LatentPPO(PPO):
 
     @torch.no_grad()
     def act(self, obs):
-        z_hat, _ = self.policy(obs)
+        candidates = self.policy.prior_candidates(obs)
+        z_hat, _ = self.policy(obs, candidates)
         z = z_hat + self.std * torch.randn(z_hat.shape, generator=self.generator)
         log_prob = gaussian_log_prob(z, z_hat, self.cfg.action_log_std)
         value = self.critic(obs)
         prev_z = torch.where(self.has_prev[:, None] > 0, self.prev_z, z_hat)
-        self._pending = (obs, z, log_prob, value, z_hat, prev_z)
+        inputs = {} if candidates is None else {"prior_candidates": candidates}
+        self._pending = (obs, z, log_prob, value, z_hat, prev_z, inputs)
         return self.policy.decode(obs, z)
 
     def update(self) -> dict[str, float]:
