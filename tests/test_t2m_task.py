@@ -133,6 +133,28 @@ def test_a_neutral_start_is_not_ended_by_the_distance_check_within_its_grace(lib
         env.close()
 
 
+def test_reanchoring_moves_the_rest_of_a_clip_to_a_character_that_fell_behind_instead_of_ending_the_episode(library):
+    """Clip "ahead" glides away at 1 m/s in the rest pose; the character stands in the rest pose where it started, so
+    its pelvis falls behind the reference by 1 m/s. Without re-anchoring, the 0.3 m check ends the episode within half
+    a second; with it (0.15 m), the clip is re-aligned to the character whenever the gap reaches 0.15 m and the episode
+    runs on."""
+    steps = int(0.6 / (1 / 30))
+    for reanchor, ends in ((0.0, True), (0.15, False)):
+        env = make_env(library, n=2, termination_distance=0.3, neutral_grace_seconds=0.0, reanchor_distance=reanchor)
+        env.reset(None, {"clip": torch.tensor([0, 0]), "mode": "neutral"})
+        ended, moved = False, 0
+        for _ in range(steps):
+            _, _, terminated, _, _ = env.step(torch.zeros(2, 69))
+            ended |= bool(terminated.any())
+            moved += env.task.reanchored
+            if env.task.reanchored:  # the reference's pelvis now at the character's, facing its way
+                ref, body = env.task.refs[0], env.readout.body_pos[:, 0]
+                torch.testing.assert_close(ref.root_pos[:, :2], body[:, :2], atol=1e-3, rtol=0)
+                torch.testing.assert_close(R.heading_angle(ref.root_rot), R.heading_angle(env.readout.body_rot[:, 0]), atol=1e-3, rtol=0)
+        assert ended is ends and (moved > 0) is (reanchor > 0)
+        env.close()
+
+
 def test_stage_two_trains_resumes_and_refuses_another_decoder(library, tmp_path):
     from training.stages.text_to_motion import TextToMotionStage, load_t2m_config
 

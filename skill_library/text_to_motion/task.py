@@ -17,7 +17,8 @@ goal frames). How an episode starts:
 The target clip is turned and moved so that its reference starts where and facing how the
 character starts (position and heading), so the teacher's labels are meaningful; its furniture
 moves with it. Episodes end early when any body strays ``termination_distance`` from that
-reference, and at the clip's end. The reward is the tracking reward against it (logged; DAgger
+reference, and at the clip's end; with ``reanchor_distance`` set (training), a pelvis that drifts that far
+first has the rest of the clip re-aligned to it, so that only pose errors and falls end an episode. The reward is the tracking reward against it (logged; DAgger
 does not use it).
 """
 
@@ -55,6 +56,12 @@ class TextToMotionTaskConfig:
     # A neutral start holds its arms out, 0.6-0.8 m from where a clip's hands are: the distance check
     # would end the episode at its first step. It starts after this grace (s) for those episodes.
     neutral_grace_seconds: float = 1.0
+    # > 0 (m): when the pelvis strays this far horizontally from the aligned reference, the rest of the clip is
+    # re-aligned to where and facing how the character is, instead of the episode ending on the drift. A caption
+    # says nothing of the speed or the exact heading, so a walk that runs 0.3 m ahead of its clip is not wrong, and a
+    # teacher chasing the clip's old position labels lunges, not walking. Training only (0: off; evaluation keeps
+    # the clip where it started). Clips with furniture are never re-aligned (their chair stays put).
+    reanchor_distance: float = 0.0
     future_frames: int = FUTURE_FRAMES  # the teacher's K
     history_window: int = 60  # control steps of history kept (2 s)
     history_frames: int = 6  # frames of it the student sees
@@ -119,6 +126,7 @@ class TextToMotionTask(NoEpisodeMemory):
         self.library = library
         self.captions = captions
         self.furniture = ClipFurniture([e.scene for e in library.entries])
+        self.has_furniture = torch.tensor([bool(e.scene) for e in library.entries], dtype=torch.bool)
         self.refs: list[MotionState] = []
 
     def observation_sizes(self) -> dict[str, int]:
@@ -135,6 +143,7 @@ class TextToMotionTask(NoEpisodeMemory):
         self.yaw, self.shift = torch.zeros(n), torch.zeros(n, 2)
         self.text = torch.zeros(n, self.captions.vectors.shape[1])
         self.last_proprio = torch.zeros(n, PROPRIO_DIM)
+        self.reanchored = 0  # envs whose clip the last step re-aligned (reanchor_distance)
 
     # -- episodes --------------------------------------------------------------------------
     def _modes(self, n: int) -> Tensor:
@@ -221,6 +230,8 @@ class TextToMotionTask(NoEpisodeMemory):
         env = self.env
         self.history.push(self.last_proprio)  # the state the step started from (set by the last full observe)
         self.refs = self._references(env.episode["clip"], env.time, self.yaw, self.shift)
+        if self.cfg.reanchor_distance > 0:
+            self._reanchor(r)
         reward, terms, worst, mean = tracking_reward_and_errors(self.cfg.reward, r, self.refs[0], actions, prev_action)
         terminated = worst > self.cfg.termination_distance
         if self.cfg.neutral_grace_seconds > 0:
@@ -229,6 +240,22 @@ class TextToMotionTask(NoEpisodeMemory):
         if not self.cfg.end_at_clip_end:
             truncated = torch.zeros_like(truncated)
         return TaskStep(reward, terms, terminated, truncated, {"mean_body_error": mean})
+
+
+    def _reanchor(self, r: SimReadout) -> None:
+        """Re-aligns the clip of every env whose pelvis is ``reanchor_distance`` or more from the reference's
+        (horizontally) to the character's pelvis and heading now; counts them in ``self.reanchored``."""
+        env = self.env
+        clips = env.episode["clip"]
+        drift = (r.body_pos[:, 0, :2] - self.refs[0].root_pos[:, :2]).norm(dim=-1)
+        ids = torch.nonzero((drift >= self.cfg.reanchor_distance) & ~self.has_furniture[clips]).flatten()
+        self.reanchored = len(ids)
+        if not len(ids):
+            return
+        raw = self.library.state(clips[ids], env.time[ids])
+        self.yaw[ids], self.shift[ids] = alignment(r.body_pos[ids, 0], r.body_rot[ids, 0], raw)
+        fresh = self._references(clips[ids], env.time[ids], self.yaw[ids], self.shift[ids])
+        self.refs = restart_references(self.refs, fresh, ids, env.num_envs)
 
 
 def standing_proprioception(n: int, height: float) -> Tensor:
