@@ -5,11 +5,13 @@ path follow and strike start).
 Each prompt runs from the neutral pose (``TextToMotionTask``'s ``neutral`` start, no reference shown
 to the policy) for ``--seconds``. The policy and the simulation are deterministic and every start is the
 same, so each prompt is one rollout: ``--episodes`` above 1 repeats it (a check that it is repeatable), it
-does not sample. Prints and writes (``--json``) per prompt: travel (m, start to end, horizontal), speed
+does not sample, unless ``--action-noise SIGMA`` adds Gaussian noise of SIGMA rad to every PD target (seeded by
+``--seed``, as the tracking evaluation's noise test does): then the K episodes of a prompt are K perturbed
+rollouts, and "fell" and "> 1 m" are rates over them. Prints and writes (``--json``) per prompt: travel (m, start to end, horizontal), speed
 over the last half (m/s), whether it travelled more than 1 m, the heading change, and falls (pelvis
 below 0.5 m).
 
-    python scripts/t2m_standing_starts.py [--skills DIR] [--seconds 4] [--episodes 1] [--json FILE] [PROMPT ...]
+    python scripts/t2m_standing_starts.py [--skills DIR] [--seconds 4] [--episodes 1] [--action-noise 0.055 --seed 0] [--json FILE] [PROMPT ...]
 
 Default prompts: the paper's walk and run and its three path-follow prompts; the library's own captions
 of the walk-and-turn clips ("... then turns to the left / right"); walking backwards; and two in-place
@@ -63,7 +65,7 @@ def standing_clip(seconds: float) -> MotionClip:
 
 
 @torch.no_grad()
-def probe(policy, prompts: list[str], seconds: float, episodes: int, encode) -> list[dict]:
+def probe(policy, prompts: list[str], seconds: float, episodes: int, encode, action_noise: float = 0.0, seed: int = 0) -> list[dict]:
     library = MotionLibrary.from_clips([standing_clip(seconds) for _ in prompts])
     for entry, prompt in zip(library.entries, prompts):
         entry.captions = [prompt]
@@ -78,8 +80,11 @@ def probe(policy, prompts: list[str], seconds: float, episodes: int, encode) -> 
     start_heading = R.heading_angle(env.readout.body_rot[:, 0]).clone()
     half = None
     fell = torch.zeros(n, dtype=torch.bool)
+    noise = torch.Generator().manual_seed(seed)
     for k in range(steps):
         action, _ = policy({key: v for key, v in obs.items() if key != "privileged"})
+        if action_noise > 0:
+            action = action + action_noise * torch.randn(action.shape, generator=noise)
         obs, *_ = env.step(action)
         fell |= env.readout.body_pos[:, 0, 2] < FALL_HEIGHT
         if k == steps // 2:
@@ -104,18 +109,21 @@ def main() -> None:
     parser.add_argument("--skills", type=Path, default=None, help="skill folder with shared_decoder + text_to_motion (default: the shipped skills)")
     parser.add_argument("--seconds", type=float, default=4.0)
     parser.add_argument("--episodes", type=int, default=1, help="repeats of each rollout (identical: a repeatability check)")
+    parser.add_argument("--action-noise", type=float, default=0.0, help="rad of Gaussian noise on every PD target (0: deterministic)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the action noise")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
     torch.set_num_threads(1)
     policy = policy_from_skills(args.skills)
-    rows = probe(policy, args.prompts, args.seconds, args.episodes, TextEncoder().encode)
+    rows = probe(policy, args.prompts, args.seconds, args.episodes, TextEncoder().encode, args.action_noise, args.seed)
     print(f"{'prompt':<75} {'travel':>7} {'speed':>6} {'turn':>6} {'>1 m':>5} {'fell':>4}")
     for r in rows:
         print(f"{r['prompt'][:75]:<75} {r['travel_m']:>6.2f}m {r['speed_last_half_mps']:>5.2f} {r['heading_change_deg']:>5.0f}d "
               f"{r['moved_over_1m']:>5.2f} {r['fell']:>4}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"skills": str(args.skills or "shipped"), "seconds": args.seconds, "rows": rows}, indent=2) + "\n")
+        args.json.write_text(json.dumps({"skills": str(args.skills or "shipped"), "seconds": args.seconds, "action_noise": args.action_noise,
+                                          "seed": args.seed, "rows": rows}, indent=2) + "\n")
 
 
 if __name__ == "__main__":
