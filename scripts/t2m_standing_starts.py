@@ -8,8 +8,8 @@ same, so each prompt is one rollout: ``--episodes`` above 1 repeats it (a check 
 does not sample, unless ``--action-noise SIGMA`` adds Gaussian noise of SIGMA rad to every PD target (seeded by
 ``--seed``, as the tracking evaluation's noise test does): then the K episodes of a prompt are K perturbed
 rollouts, and "fell" and "> 1 m" are rates over them. Prints and writes (``--json``) per prompt: travel (m, start to end, horizontal), speed
-over the last half (m/s), whether it travelled more than 1 m, the heading change, and falls (pelvis
-below 0.5 m).
+over the last half (m/s), whether it travelled more than 1 m, the heading change, falls (pelvis
+below 0.5 m), and whether it travelled more than 1 m without falling.
 
     python scripts/t2m_standing_starts.py [--skills DIR] [--seconds 4] [--episodes 1] [--action-noise 0.055 --seed 0] [--json FILE] [PROMPT ...]
 
@@ -99,6 +99,7 @@ def probe(policy, prompts: list[str], seconds: float, episodes: int, encode, act
         sl = slice(i * episodes, (i + 1) * episodes)
         rows.append({"prompt": prompt, "travel_m": round(float(travel[sl].mean()), 3), "speed_last_half_mps": round(float(speed[sl].mean()), 3),
                      "moved_over_1m": float((travel[sl] > 1.0).float().mean()),
+                     "moved_over_1m_without_falling": float(((travel[sl] > 1.0) & ~fell[sl]).float().mean()),
                      "heading_change_deg": round(float(turn[sl].mean()), 1), "fell": int(fell[sl].sum()), "episodes": episodes})
     return rows
 
@@ -116,10 +117,10 @@ def main() -> None:
     torch.set_num_threads(1)
     policy = policy_from_skills(args.skills)
     rows = probe(policy, args.prompts, args.seconds, args.episodes, TextEncoder().encode, args.action_noise, args.seed)
-    print(f"{'prompt':<75} {'travel':>7} {'speed':>6} {'turn':>6} {'>1 m':>5} {'fell':>4}")
+    print(f"{'prompt':<75} {'travel':>7} {'speed':>6} {'turn':>6} {'>1 m':>5} {'fell':>4} {'>1 m, up':>8}")
     for r in rows:
         print(f"{r['prompt'][:75]:<75} {r['travel_m']:>6.2f}m {r['speed_last_half_mps']:>5.2f} {r['heading_change_deg']:>5.0f}d "
-              f"{r['moved_over_1m']:>5.2f} {r['fell']:>4}")
+              f"{r['moved_over_1m']:>5.2f} {r['fell']:>4} {r['moved_over_1m_without_falling']:>8.2f}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"skills": str(args.skills or "shipped"), "seconds": args.seconds, "action_noise": args.action_noise,

@@ -12,4 +12,5 @@ model:
   encoder: {num_parts: 2, latent_dim: 64, token_dim: 128, layers: 2, heads: 4, feedforward: 256}
 algorithm: {steps_per_env: 32, epochs: 1, minibatches: 16, update_fraction: 1.0, lr: 1.0e-4, lambda_mr: 1.0e-3, lambda_ar: 5.0e-3, ar_phi: 0.99}
 runner: {iterations: 100000, checkpoint_minutes: 5, update_threads: 1, out: runs/t2m_reanchor,
-         init_from: training/checkpoints/t2m_standing_starts_cpu.pt}  # the standing-starts fine-tune at iteration 5413
+         resume_from: training/checkpoints/t2m_reanchor_cpu.pt,  # iteration 6334 (docs/text_to_motion.md)
+         init_from: training/checkpoints/t2m_standing_starts_cpu.pt}  # where it began: the standing-starts fine-tune at 5413
