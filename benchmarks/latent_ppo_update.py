@@ -62,8 +62,7 @@ def timed_update(stage, reuse: bool, state: dict) -> float:
     kept = storage.policy_inputs
     if not reuse:
         storage.policy_inputs = {}
-    torch.manual_seed(0)
-    generator = torch.Generator().manual_seed(0)
+    generator = torch.Generator().manual_seed(0)  # the same minibatches both ways
     start = time.perf_counter()
     ppo_update(ppo.policy, ppo.critic, ppo.policy_opt, ppo.critic_opt, storage, ppo.cfg, generator, ppo.regularisers)
     seconds = time.perf_counter() - start

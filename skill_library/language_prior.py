@@ -154,6 +154,11 @@ class LanguageGuidedPolicy(nn.Module):
         self.mixture.train(mode)
         return self
 
+    @property
+    def candidates_dim(self) -> int:
+        """Width of :meth:`prior_candidates` (parts * M * latent); 0 without the prior."""
+        return self.num_parts * self.prior.num_branches * self.latent_dim if self.mixture.use_prior else 0
+
     def prior_candidates(self, obs: Mapping[str, Tensor]) -> Tensor | None:
         """The frozen prior's candidates, flat ``(N, parts * M * latent)`` (parts in order); None without the prior.
         Frozen, so a rollout computes them once and PPO's update takes them back (:meth:`forward`)."""

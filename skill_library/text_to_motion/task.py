@@ -17,9 +17,9 @@ goal frames). How an episode starts:
 The target clip is turned and moved so that its reference starts where and facing how the
 character starts (position and heading), so the teacher's labels are meaningful; its furniture
 moves with it. Episodes end early when any body strays ``termination_distance`` from that
-reference, and at the clip's end; with ``reanchor_distance`` set (training), a pelvis that drifts that far
-first has the rest of the clip re-aligned to it, so that only pose errors and falls end an episode. The reward is the tracking reward against it (logged; DAgger
-does not use it).
+reference, and at the clip's end; with ``reanchor_distance`` set (training), a pelvis that drifts that
+far first has the rest of the clip re-aligned to it, so that only pose errors and falls end an episode.
+The reward is the tracking reward against it (logged; DAgger does not use it).
 """
 
 from __future__ import annotations
@@ -240,7 +240,6 @@ class TextToMotionTask(NoEpisodeMemory):
         if not self.cfg.end_at_clip_end:
             truncated = torch.zeros_like(truncated)
         return TaskStep(reward, terms, terminated, truncated, {"mean_body_error": mean})
-
 
     def _reanchor(self, r: SimReadout) -> None:
         """Re-aligns the clip of every env whose pelvis is ``reanchor_distance`` or more from the reference's

@@ -93,9 +93,9 @@ class LatentPPO(PPO):
     gets ``policy.decode(obs, z)``. The log std follows :func:`latent_log_std` of the iterations done."""
 
     def __init__(self, *args, exploration: LatentExplorationConfig, **kwargs):
-        policy = args[0] if args else kwargs["policy"]
-        if policy.mixture.use_prior:  # the frozen prior's candidates: computed once per rollout step, reused by every minibatch
-            kwargs["policy_inputs"] = {"prior_candidates": policy.num_parts * policy.prior.num_branches * policy.latent_dim}
+        width = (args[0] if args else kwargs["policy"]).candidates_dim
+        if width:  # the frozen prior's candidates: computed once per rollout step, reused by every minibatch
+            kwargs["policy_inputs"] = {"prior_candidates": width}
         super().__init__(*args, **kwargs)
         self.cfg = dataclasses.replace(self.cfg)  # its log std moves; the caller's config stays as given
         self.exploration = exploration
