@@ -16,7 +16,8 @@ below 0.5 m), and whether it travelled more than 1 m without falling.
 Default prompts: the paper's walk and run and its three path-follow prompts; the library's own captions
 of the walk-and-turn clips ("... then turns to the left / right"); walking backwards; and two in-place
 controls (wave, raise hands), which should stay put. A prompt's heading change is printed too (degrees,
-positive = left), so a turn prompt that turns shows it.
+positive = left), so a turn prompt that turns shows it, and the direction of travel relative to the start heading
+(degrees, 0 = straight ahead, +90 = to the left; circular mean over the episodes).
 """
 
 from __future__ import annotations
@@ -64,6 +65,11 @@ def standing_clip(seconds: float) -> MotionClip:
     return MotionClip(30.0, root, rot, "standing")
 
 
+def circular_mean_deg(angles: torch.Tensor) -> float:
+    rad = torch.deg2rad(angles)
+    return math.degrees(math.atan2(float(rad.sin().mean()), float(rad.cos().mean())))
+
+
 @torch.no_grad()
 def probe(policy, prompts: list[str], seconds: float, episodes: int, encode, action_noise: float = 0.0, seed: int = 0) -> list[dict]:
     library = MotionLibrary.from_clips([standing_clip(seconds) for _ in prompts])
@@ -93,6 +99,8 @@ def probe(policy, prompts: list[str], seconds: float, episodes: int, encode, act
     turn = torch.rad2deg(torch.remainder(R.heading_angle(env.readout.body_rot[:, 0]) - start_heading + math.pi, 2 * math.pi) - math.pi)
     env.close()
     travel = (end - start).norm(dim=-1)
+    moved = end - start  # the direction of travel, relative to the start heading (0: straight ahead, +90: to the left)
+    direction = torch.rad2deg(torch.remainder(torch.atan2(moved[:, 1], moved[:, 0]) - start_heading + math.pi, 2 * math.pi) - math.pi)
     speed = (end - half).norm(dim=-1) / (env.dt * (steps - steps // 2 - 1))
     rows = []
     for i, prompt in enumerate(prompts):
@@ -100,7 +108,8 @@ def probe(policy, prompts: list[str], seconds: float, episodes: int, encode, act
         rows.append({"prompt": prompt, "travel_m": round(float(travel[sl].mean()), 3), "speed_last_half_mps": round(float(speed[sl].mean()), 3),
                      "moved_over_1m": float((travel[sl] > 1.0).float().mean()),
                      "moved_over_1m_without_falling": float(((travel[sl] > 1.0) & ~fell[sl]).float().mean()),
-                     "heading_change_deg": round(float(turn[sl].mean()), 1), "fell": int(fell[sl].sum()), "episodes": episodes})
+                     "heading_change_deg": round(float(turn[sl].mean()), 1),
+                     "direction_deg": round(float(circular_mean_deg(direction[sl])), 1), "fell": int(fell[sl].sum()), "episodes": episodes})
     return rows
 
 
@@ -117,10 +126,10 @@ def main() -> None:
     torch.set_num_threads(1)
     policy = policy_from_skills(args.skills)
     rows = probe(policy, args.prompts, args.seconds, args.episodes, TextEncoder().encode, args.action_noise, args.seed)
-    print(f"{'prompt':<75} {'travel':>7} {'speed':>6} {'turn':>6} {'>1 m':>5} {'fell':>4} {'>1 m, up':>8}")
+    print(f"{'prompt':<75} {'travel':>7} {'speed':>6} {'turn':>6} {'dir':>5} {'>1 m':>5} {'fell':>4} {'>1 m, up':>8}")
     for r in rows:
         print(f"{r['prompt'][:75]:<75} {r['travel_m']:>6.2f}m {r['speed_last_half_mps']:>5.2f} {r['heading_change_deg']:>5.0f}d "
-              f"{r['moved_over_1m']:>5.2f} {r['fell']:>4} {r['moved_over_1m_without_falling']:>8.2f}")
+              f"{r['direction_deg']:>4.0f}d {r['moved_over_1m']:>5.2f} {r['fell']:>4} {r['moved_over_1m_without_falling']:>8.2f}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"skills": str(args.skills or "shipped"), "seconds": args.seconds, "action_noise": args.action_noise,
