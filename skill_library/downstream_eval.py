@@ -14,7 +14,10 @@ humanoid's qpos, the free objects' and the mocap platforms' poses, the path of a
 
 Naturalness (:mod:`skill_library.naturalness`): per episode the mean joint power (``sum_i |tau_i qdot_i|``, W) and
 the mean jerk (third finite difference of the body positions, m/s^3, mean over bodies), in every episode's result
-and as means over the episodes in the JSON (``naturalness``) and the summary. The policy may also be a plain
+and as means over the episodes in the JSON (``naturalness``) and the summary. A task with a moving target
+(path_follow, carry_to) also gets how it follows (``following``): the root's mean horizontal speed and the mean
+cosine between its horizontal velocity and the direction to the target (1: it walks straight at the target; a
+character that keeps up in speed but walks across the path shows near 0). The policy may also be a plain
 joint-action policy without gates (the scratch baseline, ``training/stages/scratch.py``): ``policy.act(obs)[0]``
 gives its PD targets and no gate weights are recorded (nor for a no-prior ablation's skill).
 
@@ -189,6 +192,8 @@ class EpisodeResult:
     mean_target_distance: float | None
     mean_joint_power: float | None = None  # W, mean over the episode's steps of sum_i |tau_i qdot_i|
     mean_jerk: float | None = None  # m/s^3, mean over the steps and bodies of the body positions' third difference
+    mean_root_speed: float | None = None  # m/s, horizontal, a task with a moving target (path_follow, carry_to)
+    mean_toward_target: float | None = None  # mean cos(root velocity, direction to the target): 1 walks at it, 0 across
 
 
 @dataclass
@@ -224,10 +229,17 @@ class DownstreamEval:
                 "definition": "per episode: mean over steps of sum_i |tau_i qdot_i| (W); mean over steps and bodies of "
                               "|p_t - 3 p_t-1 + 3 p_t-2 - p_t-3| / dt^3 (m/s^3)"}
 
+    def following(self) -> dict:
+        """Means over the episodes of the root's horizontal speed (m/s) and of how directly it moves at the target
+        (mean cos of the angle between its horizontal velocity and the direction to the target; None without a target)."""
+        return {"mean_root_speed_mps": json_number(mean_defined(e.mean_root_speed for e in self.episodes)),
+                "mean_toward_target_cos": json_number(mean_defined(e.mean_toward_target for e in self.episodes))}
+
     def to_dict(self) -> dict:
         return {"skill": self.skill, "rule": self.rule, "episodes": len(self.episodes), "success_rate": json_number(self.success_rate),
                 "mean_reward": json_number(self.mean_reward), "mean_length_steps": json_number(self.mean_length),
                 "mean_length_s": json_number(self.mean_length * self.dt), "reasons": self.reasons(), "naturalness": self.naturalness(),
+                "following": self.following(),
                 "wall_time_s": self.wall_time_s,
                 "extra": self.extra, "episode_results": [{k: json_number(v) for k, v in vars(e).items()} for e in self.episodes],
                 "gates": self.gates}
@@ -288,6 +300,13 @@ class EpisodeRecorder:
         return out
 
 
+def toward_target(velocity: Tensor, root_xy: Tensor, target_xy: Tensor) -> Tensor:
+    """(n,) cos of the angle between the horizontal velocity (n, 2) and the direction from the root to the target
+    (0 where either is zero)."""
+    to_target = target_xy - root_xy
+    return (velocity * to_target).sum(-1) / (velocity.norm(dim=-1) * to_target.norm(dim=-1)).clamp_min(1e-9)
+
+
 @torch.no_grad()
 def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str, list[str]] | None = None,
                         options: dict | None = None, progress=None, video: int = 0) -> DownstreamEval:
@@ -306,6 +325,8 @@ def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str
     original = task.evaluate
     recorder = EpisodeRecorder(env, min(video, episodes)) if video > 0 else None
     meter = NaturalnessMeter(n, env.dt)
+    follows_target = callable(getattr(task, "targets", None))  # path_follow, carry_to: (n, K, 2) targets, the first now
+    speed_sum, toward_sum = torch.zeros(n, dtype=torch.float64), torch.zeros(n, dtype=torch.float64)
 
     def recorded() -> tuple[list[int], list[int]]:  # (slots, episodes) of the running episodes that are recorded
         running = torch.arange(n) + n * done_count
@@ -313,6 +334,10 @@ def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str
         return slots, [int(running[i]) for i in slots]
 
     def evaluate(r, actions, prev_action):  # sees the readout and the task's state before the env restarts an episode
+        if follows_target:  # before the task's own evaluate, which may move its state on
+            velocity = r.body_vel[:, 0, :2].double()
+            step_info["speed"] = velocity.norm(dim=-1)
+            step_info["toward"] = toward_target(velocity, r.body_pos[:, 0, :2].double(), task.targets()[:, 0].double())
         step = original(r, actions, prev_action)
         step_info["met"] = rule.met(task, r, step).bool()
         step_info["task_truncated"] = step.truncated.clone()
@@ -350,6 +375,9 @@ def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str
                 met_any |= step_info["met"]
                 if "target_distance" in info:
                     distance_sum += info["target_distance"].double()
+                if follows_target:
+                    speed_sum += step_info["speed"]
+                    toward_sum += step_info["toward"]
                 for i in (terminated | truncated).nonzero().flatten().tolist():
                     natural = meter.finish(i)
                     if done_count[i] < quota[i]:
@@ -360,11 +388,13 @@ def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str
                         fallen = bool(info["fallen"][i]) if "fallen" in info else False
                         reason = failure_reason(ok, term, fallen, fault, bool(step_info["task_truncated"][i]))
                         results.append(EpisodeResult(i + n * int(done_count[i]), ok, reason, float(reward[i]), steps, mean_d,
-                                                     natural["mean_joint_power"], natural["mean_jerk"]))
+                                                     natural["mean_joint_power"], natural["mean_jerk"],
+                                                     float(speed_sum[i] / steps) if follows_target else None,
+                                                     float(toward_sum[i] / steps) if follows_target else None))
                         done_count[i] += 1
                         if progress is not None:
                             progress(len(results), episodes)
-                    reward[i], length[i], met_any[i], distance_sum[i] = 0.0, 0, False, 0.0
+                    reward[i], length[i], met_any[i], distance_sum[i], speed_sum[i], toward_sum[i] = 0.0, 0, False, 0.0, 0.0, 0.0
                 if options is not None and "done_ids" in info:  # the restarted episodes start as the options say, too
                     ids = info["done_ids"]
                     env.reset(ids, {k: v[ids] if torch.is_tensor(v) and v.ndim and len(v) == n else v for k, v in options.items()})
@@ -476,6 +506,14 @@ def draw_gate_heatmap(gates: dict, path: str | Path, title: str = "", max_width:
     return width, height
 
 
+def following_rows(result: DownstreamEval) -> list[tuple[str, str]]:
+    f = result.following()
+    if f["mean_root_speed_mps"] is None:
+        return []
+    return [("mean root speed", f"{f['mean_root_speed_mps']:.2f} m/s"),
+            ("moving toward the target", f"mean cos {f['mean_toward_target_cos']:.2f} (1: straight at it, 0: across)")]
+
+
 def summary_rows(result: DownstreamEval) -> list[tuple[str, str]]:
     """(figure, value) rows of the report table."""
     reasons = result.reasons()
@@ -488,5 +526,6 @@ def summary_rows(result: DownstreamEval) -> list[tuple[str, str]]:
             ("mean episode length", f"{result.mean_length:.1f} steps ({result.mean_length * result.dt:.2f} s)"),
             ("failures", ", ".join(f"{k} {reasons[k]}" for k in REASONS[1:])),
             ("mean joint power", "n/a" if power is None else f"{power:.1f} W"),
-            ("mean jerk", "n/a" if jerk is None else f"{jerk:.1f} m/s^3"), ("wall time", f"{result.wall_time_s:.1f} s"),
+            ("mean jerk", "n/a" if jerk is None else f"{jerk:.1f} m/s^3"), *following_rows(result),
+            ("wall time", f"{result.wall_time_s:.1f} s"),
             ("success rule", result.rule)]

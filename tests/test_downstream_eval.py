@@ -188,6 +188,16 @@ def test_path_follow_success_is_the_paths_end_reached_close(skills):
     assert D.failure_reason(False, False, False, False, True) == "missed" and D.failure_reason(False, False, False, False, False) == "timeout"
 
 
+def test_path_follow_reports_how_directly_the_root_moves_at_the_target(skills):
+    v = torch.tensor([[1.0, 0.0], [0.0, 2.0], [-1.0, 0.0], [0.0, 0.0]])
+    cos = D.toward_target(v, torch.zeros(4, 2), torch.tensor([[3.0, 0.0]]).expand(4, 2))
+    assert torch.allclose(cos, torch.tensor([1.0, 0.0, -1.0, 0.0]))  # at it, across, away, standing
+    path = _run("path_follow", skills, episodes=2, max_seconds=0.3).to_dict()["following"]
+    assert path["mean_root_speed_mps"] >= 0 and -1 <= path["mean_toward_target_cos"] <= 1
+    strike = _run("strike", skills, episodes=2, max_seconds=0.1).to_dict()["following"]
+    assert strike == {"mean_root_speed_mps": None, "mean_toward_target_cos": None}  # no moving target
+
+
 def test_pick_up_and_carry_to_success_by_their_rules(skills):
     def high_platform(n):  # the box's lowest corner starts above the 0.8 m lift target
         return {"distance": torch.full((n,), 1.0), "direction": torch.zeros(n), "surface": torch.full((n,), 0.85),
