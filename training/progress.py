@@ -57,7 +57,8 @@ class TrainingDisplay:
 
     def update(self, stats: dict) -> None:
         if "warmstart_epoch" in stats:
-            self.console.print(f"warm start epoch {stats['warmstart_epoch']}: bc_mse={stats['bc_mse']:.4g}", highlight=False)
+            figures = " ".join(f"{k}={v:.4g}" for k, v in stats.items() if k != "warmstart_epoch")
+            self.console.print(f"warm start epoch {stats['warmstart_epoch']}: {figures}", highlight=False)
             return
         self.latest = stats
         self.progress.update(self.task, completed=stats["iteration"])

@@ -1,0 +1,55 @@
+"""Path follow's gate warm start: the steering rule reads the task observation, the rule as a mixture follows the
+rule's prompt with no residual, and the warm start fits the gates to it on a fresh run only (tiny untrained
+networks, fake prompt embeddings)."""
+
+import pytest
+import torch
+from downstream_fixtures import fake_encode, tiny_prior
+from program_fixtures import export_untrained_tracking
+from test_path_follow import TINY, obs_batch
+
+from skill_library.path_follow.steering import SteeringRule, SteeringRuleMixture, steering_choice
+
+
+def targets(*xy) -> torch.Tensor:
+    """A task observation (n, 10): target k of row i at xy[i] * (k + 1)."""
+    return torch.stack([torch.tensor(p, dtype=torch.float32).repeat(5) * torch.arange(1, 6).repeat_interleave(2) for p in xy])
+
+
+def test_the_rule_turns_toward_a_target_off_to_the_side_and_walks_straight_at_one_ahead():
+    cfg = SteeringRule(straight=0, left=1, right=2, threshold_deg=20.0)
+    task = targets((1.0, 0.0), (1.0, 0.2), (1.0, 0.5), (1.0, -0.5), (-1.0, 0.1), (0.0, -1.0))
+    assert steering_choice(task, cfg).tolist() == [0, 0, 1, 2, 1, 2]  # 0, 11, 27, -27, 174, -90 degrees
+
+
+def test_the_rule_as_a_mixture_takes_the_chosen_candidate_whole():
+    rule = SteeringRuleMixture(["arm", "body"], 4, SteeringRule(straight=3, left=0, right=1))
+    obs = obs_batch(3)
+    obs["task"] = targets((1.0, 0.0), (0.2, 1.0), (0.2, -1.0))
+    candidates = {p: torch.randn(3, 4, 8) for p in ("arm", "body")}
+    z, alpha = rule(obs, candidates)
+    for p in ("arm", "body"):
+        assert torch.equal(z[p], candidates[p][torch.arange(3), torch.tensor([3, 0, 1])])
+        assert alpha[p].tolist() == [[0, 0, 0, 1], [1, 0, 0, 0], [0, 1, 0, 0]]
+    with pytest.raises(ValueError, match="prompt indices 0, 1, 5 must be below M = 4"):
+        SteeringRuleMixture(["arm"], 4, SteeringRule(right=5))
+
+
+def test_a_fresh_run_fits_its_gates_to_the_rule_and_a_resumed_one_does_not(tmp_path):
+    from training.stages.path_follow import PathFollowStage, load_path_follow_config
+
+    skills = export_untrained_tracking(tmp_path / "skills", seed=0)
+    overrides = {**TINY, "skills": str(skills), "runner.out": str(tmp_path / "run"), "env.num_envs": 4,
+                 "steering.env_steps": 40, "steering.epochs": 60, "steering.learning_rate": 3e-3}
+    stage = PathFollowStage(load_path_follow_config("training/configs/path_follow_cpu.yaml", overrides), prior=tiny_prior(),
+                            encode=fake_encode)
+    lines = []
+    stage.train(1, log=lines.append)
+    agreement = [line["steering_agreement"] for line in lines if "warmstart_epoch" in line]
+    assert len(agreement) == 60 and agreement[-1] > 0.9 and agreement[-1] > agreement[0]
+    assert stage.runner.samples == 160 + 4 * 4  # the warm start's samples count, then one iteration of 4 envs x 4 steps
+    again = PathFollowStage(load_path_follow_config("training/configs/path_follow_cpu.yaml", overrides), prior=tiny_prior(),
+                            encode=fake_encode)
+    lines.clear()
+    again.train(2, log=lines.append)
+    assert lines and not any("warmstart_epoch" in line for line in lines)  # resumed: no second warm start

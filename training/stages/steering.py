@@ -1,0 +1,71 @@
+"""Path follow's optional gate warm start: the gates first learn to pick the prompt that a steering rule picks.
+
+:func:`warm_start_gates` rolls out the rule of :mod:`skill_library.path_follow.steering` (one-hot over the frozen
+prior's candidates, no residual) with the latent exploration noise, then fits every part's gate to the rule's
+choices (cross-entropy on the states visited) and leaves the residuals at zero; PPO goes on from there. Why: with
+2,048 samples per iteration PPO did not find the steering itself (its gates stayed near uniform and the character
+walked about 70 degrees off the target's direction, ``docs/downstream.md``); the rule is the few lines of knowledge
+"turn toward the target" that the paper's GPU-scale PPO discovers on its own. The gates, residuals and critic still
+learn only from the task reward after.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from skill_library.path_follow.steering import SteeringRule, SteeringRuleMixture, steering_choice
+
+__all__ = ["SteeringConfig", "warm_start_gates"]
+
+
+@dataclass
+class SteeringConfig(SteeringRule):
+    env_steps: int = 0  # steps of the rule-steered rollout (x num_envs samples); 0: no warm start
+    epochs: int = 30
+    learning_rate: float = 1.0e-3
+
+
+def warm_start_gates(stage, cfg: SteeringConfig, log=None) -> int:
+    """Fits the gates of ``stage.policy`` (a LanguageGuidedPolicy) to the rule on a rule-steered rollout of
+    ``cfg.env_steps`` steps (latent noise of the stage's exploration start); returns the samples used."""
+    policy, env, generator = stage.policy, stage.env, stage.generator
+    mixture = policy.mixture
+    if not mixture.use_prior:
+        raise ValueError("steering warm start: the no-prior ablation has no gates")
+    rule = SteeringRuleMixture(policy.part_names, mixture.num_branches, cfg)
+    std = float(torch.exp(torch.tensor(stage.cfg.exploration.log_std_start)))
+    observations, choices = [], []
+    obs = env.reset()
+    with torch.no_grad():
+        for _ in range(cfg.env_steps):
+            mixture.update_normalizers(obs)
+            stage.critic.update_normalizer(obs)
+            candidates = policy.prior_candidates(obs)
+            parts = candidates.reshape(len(candidates), policy.num_parts, mixture.num_branches, policy.latent_dim)
+            z, _ = rule(obs, {p: parts[:, i] for i, p in enumerate(policy.part_names)})
+            latent = torch.cat([z[p] for p in policy.part_names], -1)
+            observations.append({k: obs[k] for k in ("proprioception", "history", "task")})
+            choices.append(steering_choice(obs["task"], cfg))
+            obs = env.step(policy.decode(obs, latent + std * torch.randn(latent.shape, generator=generator)))[0]
+    data = {k: torch.cat([o[k] for o in observations]) for k in observations[0]}
+    labels = torch.cat(choices)
+    gates = [p for net in mixture.gates.values() for p in net.parameters()]
+    opt = torch.optim.Adam(gates, lr=cfg.learning_rate)
+    batch, total = 512, len(labels)
+    for epoch in range(cfg.epochs):
+        order = torch.randperm(total, generator=generator)
+        agree = 0.0
+        for k in range(0, total, batch):
+            idx = order[k : k + batch]
+            weights = mixture.weights({key: v[idx] for key, v in data.items()})
+            loss = sum(nn.functional.nll_loss(torch.log(w.clamp_min(1e-8)), labels[idx]) for w in weights.values()) / len(weights)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            agree += float(sum((w.argmax(-1) == labels[idx]).float().sum() for w in weights.values())) / len(weights)
+        if log:
+            log({"warmstart_epoch": epoch + 1, "steering_loss": float(loss.detach()), "steering_agreement": agree / total})
+    return total
