@@ -13,20 +13,44 @@ import hashlib
 from dataclasses import asdict, dataclass, field
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
+from . import mlp_kernel
 from .character.skeleton import NUM_DOFS, part_dof_indices
 from .normalizer import RunningNorm
 from .sim.observations import PROPRIO_DIM
 
 
-def mlp(sizes: list[int], activation: type[nn.Module] = nn.SiLU, last_activation: bool = False) -> nn.Sequential:
+class MLP(nn.Sequential):
+    """The layers of :func:`mlp`. One row without autograd (the executor's one episode) goes through
+    one compiled call (:mod:`.mlp_kernel`); anything else runs one function per layer in place of one
+    module call per layer (at small batch a module call costs about as much as a small layer's arithmetic),
+    the same kernels and numbers as ``nn.Sequential``."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        if x.shape[0] == 1 and not torch.is_grad_enabled():
+            out = mlp_kernel.heads(self, (self,), (x,))
+            if out is not None:
+                return out
+        for layer in self:
+            kind = type(layer)
+            if kind is nn.Linear:
+                x = F.linear(x, layer.weight, layer.bias)
+            elif kind is nn.SiLU and not layer.inplace:
+                x = F.silu(x)
+            else:
+                x = layer(x)
+        return x
+
+
+def mlp(sizes: list[int], activation: type[nn.Module] = nn.SiLU, last_activation: bool = False) -> MLP:
     layers: list[nn.Module] = []
     for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
         layers.append(nn.Linear(a, b))
         if i < len(sizes) - 2 or last_activation:
             layers.append(activation())
-    return nn.Sequential(*layers)
+    return MLP(*layers)
 
 
 @dataclass
@@ -64,11 +88,26 @@ class SharedDecoder(nn.Module):
 
     def forward(self, proprio: Tensor, latents: dict[str, Tensor]) -> Tensor:
         """PD targets (N, 69) from proprioception (N, 289) and one latent (N, 64) per part."""
+        if proprio.shape[0] == 1 and not torch.is_grad_enabled():
+            action = self._one_row(proprio, latents)
+            if action is not None:
+                return action
         c = self.encode_state(proprio)
         action = proprio.new_zeros(proprio.shape[0], NUM_DOFS)
         for p, controller in self.controllers.items():
             action[:, getattr(self, f"dofs_{p}")] = controller(torch.cat([c, latents[p]], dim=-1))
         return action
+
+    def _one_row(self, proprio: Tensor, latents: dict[str, Tensor]) -> Tensor | None:
+        """:meth:`forward` of one row in two compiled calls (:mod:`.mlp_kernel`): the state features, then every
+        part's controller on them and its latent, straight into its action columns; None where they do not apply."""
+        c = mlp_kernel.heads(self, (self.state_encoder,), (proprio,), norm=self.proprio_norm)
+        if c is None or any(p not in latents for p in self.part_names):
+            return None
+        parts = range(len(self.part_names))
+        return mlp_kernel.heads(self.controllers, list(self.controllers.values()), (c, *(latents[p] for p in self.part_names)),
+                                inputs_of=[(0, 1 + k) for k in parts], columns=[getattr(self, f"dofs_{p}") for p in self.part_names],
+                                width=NUM_DOFS)
 
     def fingerprint(self) -> str:
         return weights_fingerprint(self.state_dict())

@@ -1,9 +1,10 @@
 """The executor's fast tracking-goal path gives the numbers of the straightforward computation.
 
-:meth:`ClipSchedule.references` queries the library once for all K future frames and aligns them
-in one batch, with the clip's turn cached per unit; the goal then goes through the fused kernel.
-The reference here is the computation it replaced: one library query and one
-:func:`align_reference` per future frame, then the torch observation functions.
+:meth:`ClipSchedule.references` serves the K future frames from references it aligned for many
+control steps at once (one library query and one alignment per ``WINDOW_STEPS`` steps), with
+the clip's turn cached per unit; the goal then goes through the fused kernel. The reference here
+is the straightforward computation: one library query and one :func:`align_reference` per future
+frame and step, then the torch observation functions.
 """
 
 from types import SimpleNamespace
@@ -18,7 +19,7 @@ from hetskills_runtime.motion.library import MotionLibrary
 from hetskills_runtime.program.transition import Transition
 from hetskills_runtime.sim.observations import goal_features, proprioception
 from skill_library.tracking.goal import align_reference
-from skill_library.tracking.skill import ClipSchedule, TrackingSkill
+from skill_library.tracking.skill import WINDOW_STEPS, ClipSchedule, TrackingSkill
 
 DT = 1.0 / 30.0
 
@@ -91,6 +92,24 @@ def test_the_batched_references_are_the_per_frame_ones(n, frames, speed, blend, 
                 torch.testing.assert_close(getattr(a, name), getattr(b, name), atol=1e-6, rtol=0.0)  # bit-equal here
         for k in range(1, frames + 1):
             torch.testing.assert_close(schedule.reference(t, k).body_pos, slow[k - 1].body_pos, atol=1e-6, rtol=0.0)
+
+
+# Unit time as the executor counts it (dt added every step) over more steps than one preparation covers and past the
+# clip's end; speed 0.5 from just past a stored frame alternates frames on and between stored ones in every preparation.
+@pytest.mark.parametrize("n, frames, speed, blend, start, end", [
+    (1, 2, 1.0, False, 0.1, 1.9), (2, 2, 0.5, False, NEAR_FRAME, 1.9), (3, 1, 1.3, True, 0.1, 1.9),
+    (1, 2, 1.0, False, NEAR_FRAME, 1.75 + 0.5 / 30.0),
+])
+def test_the_references_of_consecutive_steps_are_the_per_frame_ones(n, frames, speed, blend, start, end):
+    library = _moving_library()
+    schedule = _schedule(library, n, frames, speed, blend, end, start)
+    t = 0.0
+    for _ in range(2 * WINDOW_STEPS + 5):
+        fast, slow = schedule.references(t), _straightforward_references(schedule, t)
+        for a, b in zip(fast, slow, strict=True):
+            for name in ("body_pos", "body_rot", "body_vel", "body_angvel", "local_rot", "hinge_pos", "hinge_vel"):
+                torch.testing.assert_close(getattr(a, name), getattr(b, name), atol=1e-6, rtol=0.0)
+        t += DT
 
 
 @pytest.mark.parametrize("n, blend", [(1, False), (4, True)])

@@ -38,6 +38,16 @@ def test_observations_match_the_torch_kernels():
     assert goal.shape == (7, 2 * 576) and proprio.shape == (7, 289)
 
 
+@pytest.mark.parametrize("fused", ["1", "0"])
+def test_references_stacked_as_rows_are_the_list_of_them(monkeypatch, fused):
+    g = torch.Generator().manual_seed(6)
+    state, refs = _random_state(3, g), [_random_state(3, g) for _ in range(2)]
+    stacked = SimpleNamespace(**{name: torch.cat([getattr(r, name) for r in refs]) for name in fused_kernels.REFERENCE_FIELDS})
+    monkeypatch.setenv("HETSKILLS_FUSED", fused)
+    for a, b in zip(tracking_features(state, stacked), tracking_features(state, refs)):
+        assert torch.equal(a, b)
+
+
 def test_body_state_matches_the_torch_kernel():
     skeleton = smpl_skeleton()
     parents, offsets = skeleton.parents, torch.as_tensor(skeleton.offsets, dtype=torch.float32)

@@ -120,6 +120,11 @@ _FIELDS = _LERP_FIELDS + _SLERP_FIELDS + ("hinge_pos",)
 _ON_FRAME = 1e-3
 
 
+def _on_frame(w: torch.Tensor) -> torch.Tensor:
+    """Whether interpolation weights ``w`` (of the second frame) lie within :data:`_ON_FRAME` of a stored frame."""
+    return (w < _ON_FRAME) | (w > 1.0 - _ON_FRAME)
+
+
 def _moving_average(x: np.ndarray, window: int) -> np.ndarray:
     """Centred moving average along time (edges use the frames that exist)."""
     if window <= 1:
@@ -229,9 +234,8 @@ class MotionLibrary:
         w = np.clip(frame - f0, 0.0, 1.0).astype(np.float32)
         return torch.from_numpy(start[i] + f0), torch.from_numpy(start[i] + f1), torch.from_numpy(w)
 
-    def state(self, clip_ids, times) -> MotionState:
-        """Reference state of clip ``clip_ids[b]`` (indices into this library, or ids) at
-        ``times[b]`` seconds (clamped to the clip)."""
+    def _located(self, clip_ids, times) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`_locate` of queries given as :meth:`state` takes them."""
         if isinstance(clip_ids, (list, tuple)) and clip_ids and isinstance(clip_ids[0], str):
             clip_ids = [self.index_of(c) for c in clip_ids]
         idx = torch.as_tensor(clip_ids, dtype=torch.long, device=self.start.device).reshape(-1)
@@ -242,9 +246,18 @@ class MotionLibrary:
             raise ValueError(f"state(): {idx.numel()} clip ids but {t.numel()} times")
         if (idx < 0).any() or (idx >= len(self)).any():
             raise IndexError(f"state(): clip index out of range 0..{len(self) - 1}")
-        g0, g1, w = self._locate_numpy(idx, t) if idx.device.type == "cpu" else self._locate(idx, t)
-        on_frame = (w < _ON_FRAME) | (w > 1.0 - _ON_FRAME)
-        if bool(on_frame.all()):  # every query on a stored frame (training's case): one gather
+        return self._locate_numpy(idx, t) if idx.device.type == "cpu" else self._locate(idx, t)
+
+    def on_stored_frame(self, clip_ids, times) -> torch.Tensor:
+        """Per query (as :meth:`state` takes them): whether its time lies on a stored frame. A call of
+        :meth:`state` whose queries all do reads those frames; any other call interpolates every query."""
+        return _on_frame(self._located(clip_ids, times)[2])
+
+    def state(self, clip_ids, times) -> MotionState:
+        """Reference state of clip ``clip_ids[b]`` (indices into this library, or ids) at
+        ``times[b]`` seconds (clamped to the clip)."""
+        g0, g1, w = self._located(clip_ids, times)
+        if bool(_on_frame(w).all()):  # every query on a stored frame (training's case): one gather
             out = self._fields(self._table[torch.where(w > 0.5, g1, g0)])
             return MotionState(root_pos=out["body_pos"][:, 0], root_rot=out["body_rot"][:, 0], **out)
         first, second = self._fields(self._table[g0]), self._fields(self._table[g1])

@@ -355,8 +355,9 @@ class ProgramExecutor:
             if self.recorder is not None:
                 self.recorder.readout(self.time, readout)
                 self.recorder.latents(self.time, {p: float(z[0].norm()) for p, z in latents.items()})
-            newly = ~ended & ((fell & self.end_on_fall) | done)
-            for k in newly.nonzero().flatten().tolist():  # the environments whose unit ends at this step
+            newly = ((fell | done) if self.end_on_fall else done) & ~ended
+            any_newly = bool(newly.any())  # at most steps none: skip the per-environment bookkeeping
+            for k in newly.nonzero().flatten().tolist() if any_newly else ():  # the environments whose unit ends at this step
                 if fell[k] and self.end_on_fall:
                     ended_by[k], success[k] = _failure(bool(faulted[k]), bool(low[k]), status.lost_reason), False
                 else:
@@ -364,7 +365,7 @@ class ProgramExecutor:
                 ended[k], seconds[k], lengths[k] = True, elapsed, ran
             if self.progress is not None:
                 self.progress(index, status.progress)
-            if ended.all():
+            if any_newly and bool(ended.all()):  # ended changes only when some unit ends
                 break
         for k in range(n):
             if not ended[k]:

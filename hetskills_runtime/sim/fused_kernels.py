@@ -251,7 +251,7 @@ def _readout(states, sensor, qpos0, qvel0, root_qpos, root_qvel, hinge_qpos, hin
 
 
 def as_numpy(t: Tensor) -> np.ndarray:
-    return t.detach().contiguous().numpy()
+    return (t.detach() if t.requires_grad else t).contiguous().numpy()
 
 
 def body_state(parents: np.ndarray, offsets: Tensor, root_pos, root_rot, root_vel, root_angvel_local, hinge_pos, hinge_vel):
@@ -268,13 +268,25 @@ def body_state(parents: np.ndarray, offsets: Tensor, root_pos, root_rot, root_ve
     return pos, rot, vel, angvel
 
 
-def observations(body_pos, body_rot, body_vel, body_angvel, references: list) -> tuple[Tensor, Tensor]:
-    """(proprioception (N, 289), goal features (N, K*576)) of float32 CPU tensors."""
+REFERENCE_FIELDS = ("body_pos", "body_rot", "body_vel", "body_angvel")
+
+
+def _stacked(references, name: str, n: int) -> Tensor:
+    """(K, N, ...) field ``name`` of the K references: a list of K states, or one state of their K * N rows, k-major."""
+    if isinstance(references, (list, tuple)):
+        return torch.stack([getattr(r, name) for r in references])
+    rows = getattr(references, name)
+    return rows.reshape((-1, n) + tuple(rows.shape[1:]))
+
+
+def observations(body_pos, body_rot, body_vel, body_angvel, references) -> tuple[Tensor, Tensor]:
+    """(proprioception (N, 289), goal features (N, K*576)) of float32 CPU tensors; ``references`` as
+    :func:`.observations.reference_frames` takes them."""
     n, nb = body_pos.shape[:2]
     f = torch.float32
-    refs = [torch.stack([getattr(r, name).to(f) for r in references]) for name in ("body_pos", "body_rot", "body_vel", "body_angvel")]
+    refs = [_stacked(references, name, n).to(f) for name in REFERENCE_FIELDS]
     proprio = torch.empty(n, 12 * nb + 1, dtype=f)
-    goal = torch.empty(n, len(references) * 24 * nb, dtype=f)
+    goal = torch.empty(n, refs[0].shape[0] * 24 * nb, dtype=f)
     _observations(as_numpy(body_pos.to(f)), as_numpy(body_rot.to(f)), as_numpy(body_vel.to(f)), as_numpy(body_angvel.to(f)),
                   *(as_numpy(r) for r in refs), proprio.numpy(), goal.numpy())
     return proprio, goal

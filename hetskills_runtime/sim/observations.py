@@ -16,6 +16,8 @@ delta_g(theta), delta_g(v), delta_g(theta_dot))``, 576 values:
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import torch
 from torch import Tensor
 
@@ -79,22 +81,32 @@ def goal_frame(
     return torch.cat([p.reshape(n, -1) for p in parts], dim=-1)
 
 
-def goal_features(state, references: list) -> Tensor:
-    """(N, K * 576): :func:`goal_frame` of each of the K reference states (``MotionState``-
-    like objects with body_pos/body_rot/body_vel/body_angvel) against ``state``."""
+def reference_frames(references, n: int) -> list:
+    """The K reference states of ``references``: a list of them (``MotionState``-like objects with
+    body_pos/body_rot/body_vel/body_angvel), or one such state holding them as blocks of ``n`` rows,
+    frame k at rows k * n .. k * n + n - 1 (then views of its rows)."""
+    if isinstance(references, (list, tuple)):
+        return list(references)
+    names = fused_kernels.REFERENCE_FIELDS
+    return [SimpleNamespace(**{name: getattr(references, name)[b : b + n] for name in names}) for b in range(0, references.body_pos.shape[0], n)]
+
+
+def goal_features(state, references) -> Tensor:
+    """(N, K * 576): :func:`goal_frame` of each of the K reference states (:func:`reference_frames`) against ``state``."""
     return torch.cat(
         [
             goal_frame(state.body_pos, state.body_rot, state.body_vel, state.body_angvel, r.body_pos, r.body_rot, r.body_vel, r.body_angvel)
-            for r in references
+            for r in reference_frames(references, state.body_pos.shape[0])
         ],
         dim=-1,
     )
 
 
-def tracking_features(state, references: list) -> tuple[Tensor, Tensor]:
+def tracking_features(state, references) -> tuple[Tensor, Tensor]:
     """(proprioception (N, 289), goal features (N, K * 576)) of ``state`` (body_pos/rot/vel/angvel)
-    against the K references: one fused CPU kernel where it applies (:mod:`.fused_kernels`),
-    else :func:`proprioception` and :func:`goal_features`."""
-    if fused_kernels.available(state.body_pos, *(r.body_pos for r in references)):
+    against the K references (:func:`reference_frames`): one fused CPU kernel where it applies
+    (:mod:`.fused_kernels`), else :func:`proprioception` and :func:`goal_features`."""
+    positions = [r.body_pos for r in references] if isinstance(references, (list, tuple)) else [references.body_pos]
+    if fused_kernels.available(state.body_pos, *positions):
         return fused_kernels.observations(state.body_pos, state.body_rot, state.body_vel, state.body_angvel, references)
     return proprioception(state.body_pos, state.body_rot, state.body_vel, state.body_angvel), goal_features(state, references)

@@ -16,6 +16,7 @@ from torch import Tensor, nn
 
 from hetskills_runtime.character.skeleton import NUM_DOFS, part_dof_indices
 from hetskills_runtime.constants import FUTURE_FRAMES
+from hetskills_runtime import mlp_kernel
 from hetskills_runtime.decoder import mlp
 from hetskills_runtime.normalizer import RunningNorm
 from hetskills_runtime.sim.observations import GOAL_FRAME_DIM, PROPRIO_DIM
@@ -51,10 +52,18 @@ class TrackingEncoder(nn.Module):
         self.encoders = nn.ModuleDict({p: mlp([cfg.input_dim, *cfg.hidden, cfg.latent_dim]) for p in self.part_names})
 
     def inputs(self, obs: Mapping[str, Tensor]) -> Tensor:
-        return torch.cat([obs["proprioception"], obs["goal"], obs["history"]], dim=-1)
+        return torch.cat(self.input_pieces(obs), dim=-1)
+
+    def input_pieces(self, obs: Mapping[str, Tensor]) -> tuple[Tensor, Tensor, Tensor]:
+        return obs["proprioception"], obs["goal"], obs["history"]
 
     def forward(self, obs: Mapping[str, Tensor]) -> dict[str, Tensor]:
-        x = self.input_norm(self.inputs(obs))
+        pieces = self.input_pieces(obs)
+        if pieces[0].shape[0] == 1 and not torch.is_grad_enabled():  # one row: every part in one compiled call
+            latents = mlp_kernel.heads(self.encoders, list(self.encoders.values()), pieces, norm=self.input_norm)
+            if latents is not None:
+                return dict(zip(self.encoders, latents.split(self.config.latent_dim, dim=-1)))
+        x = self.input_norm(torch.cat(pieces, dim=-1))
         return {p: enc(x) for p, enc in self.encoders.items()}
 
 

@@ -10,9 +10,10 @@ from hetskills_runtime.motion.library import MotionState
 from hetskills_runtime.sim.observations import tracking_features
 
 
-def tracking_goal(state, references: list) -> dict[str, Tensor]:
+def tracking_goal(state, references) -> dict[str, Tensor]:
     """``{"proprioception": (N, 289), "goal": (N, K * 576)}`` of ``state`` (body_pos/rot/vel/angvel)
-    against the K reference states (one fused CPU kernel computes both where it applies)."""
+    against the K reference states (a list, or one state of their K * N rows: see
+    :func:`~hetskills_runtime.sim.observations.reference_frames`); one fused CPU kernel computes both where it applies."""
     proprio, goal = tracking_features(state, references)
     return {"proprioception": proprio, "goal": goal}
 

@@ -24,6 +24,8 @@ from hetskills_runtime.skills import Skill, UnitContext, UnitStatus
 from .encoder import TrackingEncoder, TrackingEncoderConfig
 from .goal import align_reference, tracking_goal, turn_and_shift, yaw_quat
 
+WINDOW_STEPS = 32  # control steps whose references one library query and one alignment prepare
+
 
 @dataclass
 class ClipSchedule:
@@ -43,54 +45,77 @@ class ClipSchedule:
     aimed_clip_time: float = 0.0
 
     def __post_init__(self) -> None:
-        # The turn and the move of the clip, once per unit, for the K future frames' rows (k-major: row (k - 1) * n + e).
-        n = len(self.yaw)
-        self._turn = yaw_quat(self.yaw).repeat(self.future_frames, 1)
-        self._shift = self.shift.repeat(self.future_frames, 1)
-        self._clips = torch.full((n * self.future_frames,), self.clip, dtype=torch.long)
-        frames_per_step = self.speed * self.dt * float(self.library.fps[self.clip])
-        self._whole_frames_apart = frames_per_step >= 1.0 - 1e-9 and abs(frames_per_step - round(frames_per_step)) < 1e-9
+        self._turn = yaw_quat(self.yaw)  # (n, 4), once per unit
+        self._window: MotionState | None = None  # aligned references of the prepared query times (see _prepare)
+        self._window_t = 0.0  # the unit time they were prepared at
+        self._window_frames = 0  # how many query times they hold
 
     def reference(self, t: float, k: int) -> MotionState:
         """The aligned (and blended) reference k control steps after unit time ``t``."""
-        n = len(self.yaw)
-        ref = turn_and_shift(self.library.state([self.clip] * n, [self._clip_time(t, k)] * n), self._turn[:n], self._shift[:n])
+        begin, end = self._aligned_rows(t, k, 1)
+        ref = _rows(self._window, begin, end)
         return self.transition.apply(ref, t + k * self.dt) if self.transition is not None else ref
 
     def references(self, t: float) -> list[MotionState]:
-        """``[reference(t, k) for k = 1..K]``; one library query and one alignment for all K frames where
-        :meth:`_one_query_per_step` allows, else one query per frame."""
-        n, frames = len(self.yaw), self.future_frames
-        if self._one_query_per_step(t):
-            times = torch.tensor([self._clip_time(t, k) for k in range(1, frames + 1)], dtype=torch.float64).repeat_interleave(n)
-            refs = _row_blocks(turn_and_shift(self.library.state(self._clips, times), self._turn, self._shift), n)
-        else:
-            refs = [turn_and_shift(self.library.state([self.clip] * n, [self._clip_time(t, k)] * n), self._turn[:n], self._shift[:n])
-                    for k in range(1, frames + 1)]
+        """``[reference(t, k) for k = 1..K]``."""
+        begin, end = self._aligned_rows(t, 1, self.future_frames)
+        refs = [_rows(self._window, b, b + len(self.yaw)) for b in range(begin, end, len(self.yaw))]
         if self.transition is not None:
             refs = [self.transition.apply(ref, t + k * self.dt) for k, ref in enumerate(refs, 1)]
         return refs
 
-    def _one_query_per_step(self, t: float) -> bool:
-        """Whether one library query of the K frames gives each frame's own query: a query returns
-        stored frames only when all its times lie on one, else interpolates them all
-        (:meth:`MotionLibrary.state`), so the K times must lie on stored frames alike: whole frames
-        apart, none of them held at the unit's end unless all are."""
-        if not self._whole_frames_apart:
-            return False
-        last = self.start + t * self.speed + self.future_frames * self.dt * self.speed
-        first = self.start + t * self.speed + self.dt * self.speed
-        return last <= self.end or first >= self.end
+    def stacked_references(self, t: float) -> MotionState:
+        """:meth:`references` as one state, frame k's n rows at (k - 1) * n .. k * n - 1: without a
+        transition, views of the prepared references (read-only), no copies."""
+        if self.transition is not None:
+            refs = self.references(t)
+            return MotionState(**{f.name: torch.cat([getattr(r, f.name) for r in refs]) for f in fields(MotionState)})
+        begin, end = self._aligned_rows(t, 1, self.future_frames)
+        return _rows(self._window, begin, end)
+
+    def _aligned_rows(self, t: float, first: int, count: int) -> tuple[int, int]:
+        """The rows of the prepared references that hold the aligned references ``first .. first + count - 1``
+        control steps after unit time ``t``; prepared anew at ``t`` when ``t`` is not whole control steps past
+        the time they were prepared at or they do not reach that far."""
+        steps = (t - self._window_t) / self.dt
+        m = round(steps)
+        if self._window is None or abs(steps - m) > 1e-6 or m < 0 or m + first + count - 1 > self._window_frames:
+            self._prepare(t, max(WINDOW_STEPS + self.future_frames - 1, first + count - 1))
+            m = 0
+        n = len(self.yaw)
+        return (m + first - 1) * n, (m + first + count - 1) * n
+
+    def _prepare(self, t: float, frames: int) -> None:
+        """Aligns the references 1 .. ``frames`` control steps after unit time ``t`` (row (k - 1) * n + e:
+        episode e, k steps on), for the steps that follow: one library query and one alignment for many
+        steps in place of one per step. The query times go to the library in two groups, those on stored
+        frames and the others, as a query of each time alone would read them (a :meth:`MotionLibrary.state`
+        call reads stored frames only when all its times lie on one)."""
+        n = len(self.yaw)
+        times = torch.tensor([self._clip_time(t, k) for k in range(1, frames + 1)], dtype=torch.float64)
+        on_frame = self.library.on_stored_frame([self.clip] * frames, times)
+        groups = [g for g in (on_frame.nonzero().flatten(), (~on_frame).nonzero().flatten()) if len(g)]
+        parts = [self.library.state(torch.full((len(g) * n,), self.clip), times[g].repeat_interleave(n)) for g in groups]
+        state = parts[0] if len(parts) == 1 else _in_time_order(parts, groups, n)
+        self._window = turn_and_shift(state, self._turn.repeat(frames, 1), self.shift.repeat(frames, 1))
+        self._window_t, self._window_frames = t, frames
 
     def _clip_time(self, t: float, k: int) -> float:
         """Clip time k control steps after unit time ``t`` (clamped to the unit's end)."""
         return min(self.start + t * self.speed + k * self.dt * self.speed, self.end)
 
 
-def _row_blocks(state: MotionState, n: int) -> list[MotionState]:
-    """``state`` cut into blocks of ``n`` rows (views)."""
-    names = [f.name for f in fields(state)]
-    return [MotionState(**{name: getattr(state, name)[b : b + n] for name in names}) for b in range(0, state.body_pos.shape[0], n)]
+def _in_time_order(parts: list[MotionState], groups: list[Tensor], n: int) -> MotionState:
+    """One state of the query times' states ``parts`` (blocks of ``n`` rows, one block per time of ``groups``), in time order."""
+    order = torch.cat(groups).argsort()
+    rows = (order[:, None] * n + torch.arange(n)).flatten()
+    merged = {f.name: torch.cat([getattr(p, f.name) for p in parts])[rows] for f in fields(MotionState)}
+    return MotionState(**merged)
+
+
+def _rows(state: MotionState, begin: int, end: int) -> MotionState:
+    """Rows ``begin .. end - 1`` of ``state`` (views)."""
+    return MotionState(**{f.name: getattr(state, f.name)[begin:end] for f in fields(MotionState)})
 
 
 class TrackingSkill(Skill):
@@ -125,8 +150,9 @@ class TrackingSkill(Skill):
         return schedule
 
     def goal(self, state, condition: ClipSchedule, t: float) -> dict[str, Tensor]:
-        refs = condition.references(t)
-        condition.aimed_at, condition.aimed_clip_time = refs[0], condition.start + t * condition.speed + condition.dt * condition.speed
+        refs = condition.stacked_references(t)
+        condition.aimed_at = _rows(refs, 0, state.body_pos.shape[0])
+        condition.aimed_clip_time = condition.start + t * condition.speed + condition.dt * condition.speed
         return tracking_goal(state, refs)
 
     def status(self, state, condition: ClipSchedule, t: float) -> UnitStatus:
