@@ -23,8 +23,10 @@ gives its PD targets and no gate weights are recorded (nor for a no-prior ablati
 
 Success rules (each judged from the readout and the task's state before the env's auto-reset):
 
-* ``path_follow``: the episode ends with the target at the path's end (not terminated: no fall, never 1.5 m off)
-  and the root-target distance averaged over the episode below ``PATH_FOLLOW_MEAN_DISTANCE`` (0.5 m);
+* ``path_follow``: the episode ends with the target at the path's end, not terminated (no fall, never 1.5 m off):
+  the issue's and the paper's "reaches the path's end without terminating". The report also counts the stricter
+  "followed closely": a success whose root-target distance averaged over the episode is below
+  ``PATH_FOLLOW_MEAN_DISTANCE`` (0.5 m), as a character that trails the target by a metre still succeeds;
 * ``strike``: the target tilted past the task's ``knocked_angle`` (78 degrees) before the episode ended;
 * ``pick_up``: the box's lowest corner reached the task's ``target_height`` (0.8 m);
 * ``carry_to``: at some step the path's target had reached its end, the root was within ``REACH_RADIUS`` (the
@@ -100,13 +102,12 @@ class SuccessRule:
     text: str  # written in the report
     met: Callable  # (task, readout, TaskStep) -> (N,) bool: the condition holds at this step
     at_end: bool = False  # True: judged on the episode's last step (and not terminated); False: at any step
-    max_mean_distance: float | None = None  # the episode's mean info["target_distance"] must be below this
+    close_mean_distance: float | None = None  # "followed closely": a success whose mean info["target_distance"] is below this
 
 
 RULES: dict[str, SuccessRule] = {
-    "path_follow": SuccessRule(f"ends with the target at the path's end, not terminated, mean root-target distance < "
-                               f"{PATH_FOLLOW_MEAN_DISTANCE:g} m", path_follow_met, at_end=True,
-                               max_mean_distance=PATH_FOLLOW_MEAN_DISTANCE),
+    "path_follow": SuccessRule("ends with the target at the path's end, not terminated (never 1.5 m off the target, no fall)",
+                               path_follow_met, at_end=True, close_mean_distance=PATH_FOLLOW_MEAN_DISTANCE),
     "strike": SuccessRule("the target tilted past the knocked-down angle (78 deg) before the episode ended", strike_met),
     "pick_up": SuccessRule("the box's lowest corner reached the lift target height (0.8 m)", pick_up_met),
     "carry_to": SuccessRule(f"at some step: the path's target at its end, the root within {REACH_RADIUS:g} m of the path's end, "
@@ -124,14 +125,10 @@ SKILLS: dict[str, tuple[type, Callable]] = {
 }
 
 
-def episode_success(rule: SuccessRule, met_any: bool, met_last: bool, terminated: bool, faulted: bool,
-                    mean_distance: float | None) -> bool:
+def episode_success(rule: SuccessRule, met_any: bool, met_last: bool, terminated: bool, faulted: bool) -> bool:
     if faulted:
         return False
-    ok = (met_last and not terminated) if rule.at_end else met_any
-    if ok and rule.max_mean_distance is not None:
-        ok = mean_distance is not None and mean_distance < rule.max_mean_distance
-    return bool(ok)
+    return bool((met_last and not terminated) if rule.at_end else met_any)
 
 
 def failure_reason(success: bool, terminated: bool, fallen: bool, faulted: bool, task_truncated: bool) -> str:
@@ -206,10 +203,20 @@ class DownstreamEval:
     gates: dict = field(default_factory=dict)  # parts, prompts, weights {part: [[alpha_m] per step]} of episode 0
     extra: dict = field(default_factory=dict)
     recorded: EpisodeRecorder | None = None  # the first episodes' poses, with evaluate_downstream(..., video=N)
+    close_mean_distance: float | None = None  # the rule's "followed closely" bound (path_follow), see closely_followed
 
     @property
     def success_rate(self) -> float:
         return sum(e.success for e in self.episodes) / len(self.episodes) if self.episodes else float("nan")
+
+    def closely_followed(self) -> dict | None:
+        """Successes whose mean root-target distance is below the rule's ``close_mean_distance``; None without one."""
+        if self.close_mean_distance is None:
+            return None
+        k = sum(e.success and e.mean_target_distance is not None and e.mean_target_distance < self.close_mean_distance
+                for e in self.episodes)
+        return {"mean_distance_below_m": self.close_mean_distance, "episodes": k,
+                "rate": json_number(k / len(self.episodes) if self.episodes else float("nan"))}
 
     @property
     def mean_reward(self) -> float:
@@ -239,7 +246,7 @@ class DownstreamEval:
         return {"skill": self.skill, "rule": self.rule, "episodes": len(self.episodes), "success_rate": json_number(self.success_rate),
                 "mean_reward": json_number(self.mean_reward), "mean_length_steps": json_number(self.mean_length),
                 "mean_length_s": json_number(self.mean_length * self.dt), "reasons": self.reasons(), "naturalness": self.naturalness(),
-                "following": self.following(),
+                "following": self.following(), "closely_followed": self.closely_followed(),
                 "wall_time_s": self.wall_time_s,
                 "extra": self.extra, "episode_results": [{k: json_number(v) for k, v in vars(e).items()} for e in self.episodes],
                 "gates": self.gates}
@@ -384,7 +391,7 @@ def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str
                         steps = int(length[i])
                         mean_d = float(distance_sum[i] / steps) if "target_distance" in info else None
                         term, fault = bool(terminated[i]), bool(info["faulted"][i])
-                        ok = episode_success(rule, bool(met_any[i]), bool(step_info["met"][i]), term, fault, mean_d)
+                        ok = episode_success(rule, bool(met_any[i]), bool(step_info["met"][i]), term, fault)
                         fallen = bool(info["fallen"][i]) if "fallen" in info else False
                         reason = failure_reason(ok, term, fallen, fault, bool(step_info["task_truncated"][i]))
                         results.append(EpisodeResult(i + n * int(done_count[i]), ok, reason, float(reward[i]), steps, mean_d,
@@ -406,7 +413,7 @@ def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str
              "dt": env.dt, "weights": weights}
     results.sort(key=lambda e: e.index)
     return DownstreamEval(skill, rule.text, results, env.dt, round(time.perf_counter() - begin, 2), gates,
-                          {"num_envs": n, "max_episode_seconds": env.cfg.max_episode_seconds}, recorder)
+                          {"num_envs": n, "max_episode_seconds": env.cfg.max_episode_seconds}, recorder, rule.close_mean_distance)
 
 
 # -- the video -------------------------------------------------------------------------------------------------------------
@@ -521,7 +528,10 @@ def summary_rows(result: DownstreamEval) -> list[tuple[str, str]]:
     ok = reasons["success"]
     nat = result.naturalness()
     power, jerk = nat["mean_joint_power_w"], nat["mean_jerk_m_s3"]
-    return [("episodes", str(n)), ("success rate", f"{100 * result.success_rate:.1f}% ({ok}/{n})"),
+    close = result.closely_followed()
+    closely = [] if close is None else [(f"followed closely (mean distance < {close['mean_distance_below_m']:g} m)",
+                                         f"{100 * close['rate']:.1f}% ({close['episodes']}/{n})")]
+    return [("episodes", str(n)), ("success rate", f"{100 * result.success_rate:.1f}% ({ok}/{n})"), *closely,
             ("mean episode reward", f"{result.mean_reward:.3f}"),
             ("mean episode length", f"{result.mean_length:.1f} steps ({result.mean_length * result.dt:.2f} s)"),
             ("failures", ", ".join(f"{k} {reasons[k]}" for k in REASONS[1:])),

@@ -178,12 +178,19 @@ def test_path_follow_success_is_the_paths_end_reached_close(skills):
     assert done.success_rate == 1.0 and all(e.length == 3 and e.mean_target_distance < 0.1 for e in done.episodes)
     drawn = _run("path_follow", skills, episodes=2, max_seconds=0.3)  # random 5-10 m paths: the target is still on its way
     assert drawn.success_rate == 0.0 and drawn.reasons()["timeout"] == 2
+    assert done.closely_followed() == {"mean_distance_below_m": 0.5, "episodes": 2, "rate": 1.0}
     rule = D.RULES["path_follow"]
-    assert D.episode_success(rule, True, True, False, False, 0.3)
-    assert not D.episode_success(rule, True, True, False, False, 0.7)  # too far on average
-    assert not D.episode_success(rule, True, False, False, False, 0.1)  # ended before the path's end
-    assert not D.episode_success(rule, True, True, True, False, 0.1)  # terminated (lost or fell)
-    assert not D.episode_success(rule, True, True, False, True, 0.1)  # a fault
+    assert D.episode_success(rule, True, True, False, False)
+    assert not D.episode_success(rule, True, False, False, False)  # ended before the path's end
+    assert not D.episode_success(rule, True, True, True, False)  # terminated (lost or fell)
+    assert not D.episode_success(rule, True, True, False, True)  # a fault
+    trailing = D.DownstreamEval("path_follow", rule.text, [D.EpisodeResult(0, True, "success", 1.0, 10, 0.7),
+                                                          D.EpisodeResult(1, True, "success", 1.0, 10, 0.3),
+                                                          D.EpisodeResult(2, False, "lost", 1.0, 10, 0.2)], 1 / 30, 0.0,
+                                close_mean_distance=rule.close_mean_distance)
+    assert trailing.success_rate == 2 / 3  # a success a metre behind still reaches the end without terminating
+    assert trailing.closely_followed()["episodes"] == 1  # only the one within 0.5 m on average
+    assert D.RULES["strike"].close_mean_distance is None and drawn.closely_followed()["episodes"] == 0
     assert D.failure_reason(False, True, True, False, False) == "fall" and D.failure_reason(False, True, False, False, False) == "lost"
     assert D.failure_reason(False, False, False, False, True) == "missed" and D.failure_reason(False, False, False, False, False) == "timeout"
 
