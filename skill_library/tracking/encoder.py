@@ -14,9 +14,9 @@ from dataclasses import asdict, dataclass, field
 import torch
 from torch import Tensor, nn
 
+from hetskills_runtime import mlp_kernel
 from hetskills_runtime.character.skeleton import NUM_DOFS, part_dof_indices
 from hetskills_runtime.constants import FUTURE_FRAMES
-from hetskills_runtime import mlp_kernel
 from hetskills_runtime.decoder import mlp
 from hetskills_runtime.normalizer import RunningNorm
 from hetskills_runtime.sim.observations import GOAL_FRAME_DIM, PROPRIO_DIM

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from skill_library.path_follow.steering import SteeringRule, SteeringRuleMixture, steering_choice
+from skill_library.language_prior import LanguageGuidedPolicy
+from skill_library.path_follow.steering import SteeringRule, SteeringRuleMixture
 
 __all__ = ["SteeringConfig", "warm_start_gates"]
 
@@ -35,7 +36,8 @@ def warm_start_gates(stage, cfg: SteeringConfig, log=None) -> int:
     mixture = policy.mixture
     if not mixture.use_prior:
         raise ValueError("steering warm start: the no-prior ablation has no gates")
-    rule = SteeringRuleMixture(policy.part_names, mixture.num_branches, cfg)
+    # The same frozen prior and decoder, the rule in place of the trainable mixture.
+    steered = LanguageGuidedPolicy(policy.prior, SteeringRuleMixture(policy.part_names, mixture.num_branches, cfg), policy.decoder)
     std = float(torch.exp(torch.tensor(stage.cfg.exploration.log_std_start)))
     observations, choices = [], []
     obs = env.reset()
@@ -43,12 +45,9 @@ def warm_start_gates(stage, cfg: SteeringConfig, log=None) -> int:
         for _ in range(cfg.env_steps):
             mixture.update_normalizers(obs)
             stage.critic.update_normalizer(obs)
-            candidates = policy.prior_candidates(obs)
-            parts = candidates.reshape(len(candidates), policy.num_parts, mixture.num_branches, policy.latent_dim)
-            z, _ = rule(obs, {p: parts[:, i] for i, p in enumerate(policy.part_names)})
-            latent = torch.cat([z[p] for p in policy.part_names], -1)
+            latent, alpha = steered.latents(obs)
             observations.append({k: obs[k] for k in ("proprioception", "history", "task")})
-            choices.append(steering_choice(obs["task"], cfg))
+            choices.append(alpha[policy.part_names[0]].argmax(-1))  # one-hot, the same prompt for every part
             obs = env.step(policy.decode(obs, latent + std * torch.randn(latent.shape, generator=generator)))[0]
     data = {k: torch.cat([o[k] for o in observations]) for k in observations[0]}
     labels = torch.cat(choices)
