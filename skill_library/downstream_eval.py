@@ -6,7 +6,8 @@ with the deterministic policy: the mean latent ``z_hat`` (no exploration noise) 
 batched: environment slot ``i`` runs episodes ``i, i + n, i + 2n, ...`` (auto-reset by the env), so every episode
 counts whatever its length. Per episode: success by the task's rule (:data:`RULES`), the summed reward, the length,
 and why it ended (``success``, ``fall``, ``lost``: the task's other terminations, off the path or the box dropped,
-``fault``: a simulation fault, ``timeout``: the env's time limit, ``missed``: the task's own end without success).
+``foul``: a strike target first touched by a body that may not strike it, ``fault``: a simulation fault,
+``timeout``: the env's time limit, ``missed``: the task's own end without success).
 The gate weights ``alpha`` (parts x M prompts) of every step of episode 0 are recorded (:func:`draw_gate_heatmap`
 draws them as the paper's fig. MoE_weight). With ``video=N`` the first ``N`` episodes are recorded step by step (the
 humanoid's qpos, the free objects' and the mocap platforms' poses, the path of a task with one) until each ends, and
@@ -65,7 +66,7 @@ __all__ = ["SKILLS", "RULES", "SuccessRule", "DownstreamEval", "EpisodeResult", 
            "EpisodeRecorder", "render_episode_video"]
 
 PATH_FOLLOW_MEAN_DISTANCE = 0.5  # m, the episode's mean root-target distance for a followed path
-REASONS = ("success", "fall", "lost", "fault", "timeout", "missed")
+REASONS = ("success", "fall", "lost", "foul", "fault", "timeout", "missed")
 
 
 # -- the success rules: per step, "does the condition hold now" -------------------------------------------------------
@@ -131,13 +132,13 @@ def episode_success(rule: SuccessRule, met_any: bool, met_last: bool, terminated
     return bool((met_last and not terminated) if rule.at_end else met_any)
 
 
-def failure_reason(success: bool, terminated: bool, fallen: bool, faulted: bool, task_truncated: bool) -> str:
+def failure_reason(success: bool, terminated: bool, fallen: bool, faulted: bool, task_truncated: bool, fouled: bool = False) -> str:
     if success:
         return "success"
     if faulted:
         return "fault"
     if terminated:
-        return "fall" if fallen else "lost"
+        return "fall" if fallen else "foul" if fouled else "lost"
     return "missed" if task_truncated else "timeout"
 
 
@@ -393,7 +394,8 @@ def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str
                         term, fault = bool(terminated[i]), bool(info["faulted"][i])
                         ok = episode_success(rule, bool(met_any[i]), bool(step_info["met"][i]), term, fault)
                         fallen = bool(info["fallen"][i]) if "fallen" in info else False
-                        reason = failure_reason(ok, term, fallen, fault, bool(step_info["task_truncated"][i]))
+                        fouled = bool(info["fouled"][i]) if "fouled" in info else False
+                        reason = failure_reason(ok, term, fallen, fault, bool(step_info["task_truncated"][i]), fouled)
                         results.append(EpisodeResult(i + n * int(done_count[i]), ok, reason, float(reward[i]), steps, mean_d,
                                                      natural["mean_joint_power"], natural["mean_jerk"],
                                                      float(speed_sum[i] / steps) if follows_target else None,

@@ -8,7 +8,8 @@ from downstream_fixtures import fake_encode, tiny_prior
 from program_fixtures import export_untrained_tracking
 from test_path_follow import TINY, obs_batch
 
-from skill_library.path_follow.steering import SteeringRule, SteeringRuleMixture, steering_choice
+from skill_library.gate_rules import RuleMixture
+from skill_library.path_follow.steering import SteeringRule, steering_choice
 
 
 def targets(*xy) -> torch.Tensor:
@@ -23,7 +24,7 @@ def test_the_rule_turns_toward_a_target_off_to_the_side_and_walks_straight_at_on
 
 
 def test_the_rule_as_a_mixture_takes_the_chosen_candidate_whole():
-    rule = SteeringRuleMixture(["arm", "body"], 4, SteeringRule(straight=3, left=0, right=1))
+    rule = RuleMixture(["arm", "body"], 4, SteeringRule(straight=3, left=0, right=1))
     obs = obs_batch(3)
     obs["task"] = targets((1.0, 0.0), (0.2, 1.0), (0.2, -1.0))
     candidates = {p: torch.randn(3, 4, 8) for p in ("arm", "body")}
@@ -32,7 +33,7 @@ def test_the_rule_as_a_mixture_takes_the_chosen_candidate_whole():
         assert torch.equal(z[p], candidates[p][torch.arange(3), torch.tensor([3, 0, 1])])
         assert alpha[p].tolist() == [[0, 0, 0, 1], [1, 0, 0, 0], [0, 1, 0, 0]]
     with pytest.raises(ValueError, match="prompt indices 0, 1, 5 must be below M = 4"):
-        SteeringRuleMixture(["arm"], 4, SteeringRule(right=5))
+        RuleMixture(["arm"], 4, SteeringRule(right=5))
 
 
 def test_a_fresh_run_fits_its_gates_to_the_rule_and_a_resumed_one_does_not(tmp_path):

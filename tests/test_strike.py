@@ -224,3 +224,53 @@ def test_a_strike_unit_runs_in_the_executor(trained, tmp_path):
     assert isinstance(plan.encoders["strike"], StrikeEncoder)
     [outcome] = ProgramExecutor(plan, episodes=1, end_on_fall=False, max_unit_seconds=2.0).run()
     assert outcome.ended_by in ("timeout", "knocked_down") and outcome.seconds <= 0.55
+
+
+# -- which bodies strike, and the approach-and-strike rule ----------------------------------------------
+def test_a_first_touch_by_another_part_than_the_striking_ones_fouls():
+    from skill_library.strike.task import first_touch_fouls
+
+    # columns: humanoid, left leg, right leg, left hand, right hand; the hands strike
+    touch = torch.tensor([[0.0, 0, 0, 0, 0], [2, 0, 0, 1, 1], [3, 0, 0, 1, 1], [1, 1, 0, 0, 0], [1, 0, 0, 0, 0]])
+    fouled, struck = first_touch_fouls(touch, [3, 4], torch.tensor([False, False, False, False, True]))
+    # no touch; both hands only; the hands and the chest at once; a leg first; the chest after the hands struck
+    assert fouled.tolist() == [False, False, True, True, False]
+    assert struck.tolist() == [False, True, True, False, True]
+
+
+def test_the_sim_counts_touches_per_part_and_a_push_target_hit_with_the_body_fouls():
+    # Row 0: the target stands between the legs, against the pelvis (it touches at once); row 1: 5 m ahead.
+    options = {"heading": torch.zeros(2), "target_pos": torch.tensor([[0.1, 0.0, 0.0], [5.0, 0.0, 0.0]])}
+    env = make_strike_env(EnvConfig(num_envs=2), StrikeTaskConfig(history_window=6, history_frames=3))  # any body strikes
+    env.reset(None, options)
+    _, _, terminated, _, info = env.step(env.readout.hinge_pos.clone())
+    touch = env.readout.object_touch[:, 0]  # humanoid, left leg, right leg, left hand, right hand
+    assert touch.shape == (2, 5) and touch[0, 0] > touch[0, 1] > 0 and touch[0, 2] > 0 and touch[0, 3:].sum() == 0
+    assert touch[1].sum() == 0 and not info["fouled"].any() and not terminated.any()
+    push = make_strike_env(EnvConfig(num_envs=2), StrikeTaskConfig(history_window=6, history_frames=3,
+                                                                    striking_parts=["left_hand", "right_hand"]))
+    push.reset(None, options)
+    _, _, terminated, _, info = push.step(push.readout.hinge_pos.clone())
+    assert info["fouled"].tolist() == [True, False] and terminated.tolist() == [True, False]
+    with pytest.raises(ValueError, match="striking_parts: unknown part"):
+        StrikeTaskConfig(striking_parts=["head"])
+
+
+def test_the_approach_rule_walks_toward_the_target_and_strikes_when_close_and_facing_it():
+    from skill_library.gate_rules import RuleMixture
+    from skill_library.strike.steering import StrikeApproachRule
+
+    rule = StrikeApproachRule(straight=0, left=1, right=2, strike=3, threshold_deg=20.0, strike_distance=0.8, strike_bearing_deg=30.0)
+    xy = torch.tensor([[5.0, 0.0], [2.0, 2.0], [2.0, -2.0], [0.6, 0.1], [0.3, 0.5], [-0.5, 0.0]])
+    task = torch.cat([xy, torch.zeros(6, 1), Z.expand(6, 3)], -1)
+    # ahead; left; right; close and ahead: strike; close but 59 degrees left: turn; close behind: turn (atan2 -> 180)
+    assert rule.choice(task).tolist() == [0, 1, 2, 3, 1, 1]
+    with pytest.raises(ValueError, match="prompt indices 0, 1, 2, 3 must be below M = 3"):
+        RuleMixture(["arm", "body"], 3, rule)
+
+
+def test_the_style_sets_the_striking_parts():
+    from training.stages.strike import load_strike_config
+
+    assert load_strike_config("training/configs/strike_kick_cpu.yaml").task.striking_parts == ["left_leg", "right_leg"]
+    assert load_strike_config("training/configs/strike_push_cpu.yaml").task.striking_parts == ["left_hand", "right_hand"]

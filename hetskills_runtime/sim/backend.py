@@ -80,6 +80,9 @@ class SimReadout:
     # each hand and the free scene objects (boxes, strike targets), mean over the substeps; zeros in a world
     # without free objects. None only from a backend that does not measure it.
     hand_force: Tensor | None = None
+    # (N, K, G) contacts between each free scene object and each part of the humanoid (model.TOUCH_GROUPS: the
+    # whole humanoid, the legs, the hands), the most of any substep. None only from a backend that does not measure it.
+    object_touch: Tensor | None = None
 
 
 class SimBackend(ABC):
@@ -156,6 +159,13 @@ def hand_contact_force(sensor: Tensor, hand_contact_adr) -> Tensor:
         return torch.zeros(n, adr.shape[0], dtype=sensor.dtype, device=sensor.device)
     force = sensor[..., adr[..., None] + torch.arange(1, 4, device=sensor.device)]  # (N, S, 2, K, 3)
     return force.sum(-2).norm(dim=-1).mean(1)
+
+
+def object_touch_counts(sensor: Tensor, object_touch_adr) -> Tensor:
+    """(N, K, G) ``SimReadout.object_touch`` from the substeps' sensordata (N, substeps, nsensordata): per free
+    object and humanoid part, the most contacts any substep found."""
+    adr = torch.as_tensor(object_touch_adr, dtype=torch.long, device=sensor.device)  # (K, G)
+    return sensor[..., adr].amax(1)
 
 
 BACKENDS = ("mujoco", "mujoco_warp")

@@ -6,7 +6,10 @@ Sensors (read batched from every substep by the backends):
 - ``<joint>_vel``: velocity of each of the 69 hinges (with the forces: joint power);
 - ``<object>_<hand>_contact`` (``hand`` R_Hand, then L_Hand), one per free scene object (a box, a strike
   target) and hand: ``found`` and the net contact force between that hand and that object (4 values),
-  what ``SimReadout.hand_force`` reads (:data:`HAND_BODIES`). A world without free objects has none.
+  what ``SimReadout.hand_force`` reads (:data:`HAND_BODIES`). A world without free objects has none;
+- ``<object>_<group>_touch``, one per free scene object and :data:`TOUCH_GROUPS` entry: how many contacts the
+  object has with that part of the humanoid (a subtree: the whole humanoid, each leg, each hand with its wrist),
+  what ``SimReadout.object_touch`` reads (which bodies strike a target).
 """
 
 from __future__ import annotations
@@ -43,8 +46,16 @@ HAND_BODIES = ("R_Hand", "L_Hand")
 """The hands of ``SimReadout.hand_force``, in its column order."""
 
 
+TOUCH_GROUPS = (("humanoid", "Pelvis"), ("left_leg", "L_Hip"), ("right_leg", "R_Hip"), ("left_hand", "L_Wrist"), ("right_hand", "R_Wrist"))
+"""The parts of ``SimReadout.object_touch``, in its column order: (name, the body whose subtree the part is)."""
+
+
 def _hand_sensor_name(obj: str, hand: str) -> str:
     return f"{obj}_{hand}_contact"
+
+
+def _touch_sensor_name(obj: str, group: str) -> str:
+    return f"{obj}_{group}_touch"
 
 
 def _sensor_block(free_objects: list[str] = ()) -> str:
@@ -61,6 +72,9 @@ def _sensor_block(free_objects: list[str] = ()) -> str:
         for hand in HAND_BODIES:
             lines.append(f'    <contact name="{_hand_sensor_name(obj, hand)}" body1="{hand}" body2="{obj}" data="found force" '
                          'reduce="netforce" num="1"/>')
+    for obj in free_objects:
+        for group, root in TOUCH_GROUPS:
+            lines.append(f'    <contact name="{_touch_sensor_name(obj, group)}" subtree1="{root}" body2="{obj}" data="found"/>')
     lines.append("  </sensor>")
     return "\n".join(lines)
 
@@ -132,6 +146,9 @@ class SimModel:
         objects = list(self._object_joints())
         self.hand_contact_adr = np.array([[adr(_hand_sensor_name(o, h)) for o in objects] for h in HAND_BODIES],
                                          dtype=np.int64).reshape(len(HAND_BODIES), len(objects))
+        # (K, G): each object-part touch sensor (one value: the contacts found), parts as TOUCH_GROUPS
+        self.object_touch_adr = np.array([[adr(_touch_sensor_name(o, g)) for g, _ in TOUCH_GROUPS] for o in objects],
+                                         dtype=np.int64).reshape(len(objects), len(TOUCH_GROUPS))
 
     def _object_joints(self) -> dict[str, tuple[int, int]]:
         """Free-jointed scene objects: name -> (qpos address, qvel address)."""

@@ -27,7 +27,7 @@ from torch import Tensor
 
 from ..character import rotations as R
 from ..character.skeleton import smpl_skeleton
-from .backend import HumanoidState, SimBackend, SimReadout, hand_contact_force, object_states
+from .backend import HumanoidState, SimBackend, SimReadout, hand_contact_force, object_states, object_touch_counts
 from . import fused_kernels
 from .body_kinematics import body_state
 from .model import SimModel
@@ -174,8 +174,9 @@ class MujocoBackend(SimBackend):
             humanoid = self._humanoid_readout(qpos.float(), qvel.float(), torch.from_numpy(sensor).float())
             humanoid["time"] = torch.from_numpy(states[:, 0].copy()).float()
         hands = hand_contact_force(torch.from_numpy(sensor), self.model.hand_contact_adr).float()
+        touch = object_touch_counts(torch.from_numpy(sensor), self.model.object_touch_adr).float()
         return SimReadout(**humanoid, object_pos=objects[0], object_rot=objects[1], object_vel=objects[2], object_angvel=objects[3],
-                          faulted=faulted, hand_force=hands)
+                          faulted=faulted, hand_force=hands, object_touch=touch)
 
     def _humanoid_readout(self, qpos: Tensor, qvel: Tensor, sensor: Tensor) -> dict[str, Tensor]:
         """The torch path of :func:`.fused_kernels.readout` (float32 kinematics: 1e-5 m resolution

@@ -62,7 +62,7 @@ from torch import Tensor
 
 from ..character import rotations as R
 from ..character.skeleton import smpl_skeleton
-from .backend import HumanoidState, SimBackend, SimReadout, hand_contact_force, object_states
+from .backend import HumanoidState, SimBackend, SimReadout, hand_contact_force, object_states, object_touch_counts
 from .body_kinematics import body_state
 from .model import SimModel
 
@@ -302,6 +302,7 @@ class WarpBackend(SimBackend):
                 "contact_force": contact[..., 1:].mean(0), "in_contact": (contact[..., 0] > 0).any(0),
                 "actuator_force": force.mean(0), "joint_power": (force * jvel).abs().sum(-1).mean(0),
                 "hand_force": hand_contact_force(sensor.transpose(0, 1), mdl.hand_contact_adr),
+                "object_touch": object_touch_counts(sensor.transpose(0, 1), mdl.object_touch_adr),
             }
             host = {k: v.cpu() for k, v in reduced.items()}
             qpos = self.qpos.double().cpu()
@@ -330,6 +331,7 @@ class WarpBackend(SimBackend):
             actuator_force=host["actuator_force"].to(f), joint_power=host["joint_power"].to(f),
             object_pos=obj_pos.to(f), object_rot=obj_rot.to(f), object_vel=obj_vel.to(f), object_angvel=obj_w.to(f),
             time=time.to(f), faulted=faulted, hand_force=host["hand_force"].to(f),
+            object_touch=host["object_touch"].to(f),
         )
 
     def close(self) -> None:

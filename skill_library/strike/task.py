@@ -21,14 +21,20 @@ Reward (the paper's): ``r = 0.6 r_rot + 0.2 r_vel + 0.1 r_prog + 0.1 r_toward - 
 
 Once the target's tilt has exceeded ``knocked_angle`` (78 degrees, the ``knocked_down`` predicate's
 default) the strike part is 1 (each term at its maximum weight) for the rest of the episode; the energy
-term still applies. Termination: a fall (the pelvis below ``fall_height``, 0.3 m). Truncation:
+term still applies. Termination: a fall (the pelvis below ``fall_height``, 0.3 m), or a foul. Truncation:
 ``down_seconds`` after the target was knocked down; the env's ``max_episode_seconds`` is the time limit.
+
+Which bodies may strike (``striking_parts``, parts of ``SimReadout.object_touch``: the style's, :data:`STRIKING_PARTS`,
+the legs for a kick and the hands for a push): the first touch of the target must be by one of them. A first touch
+by any other part of the humanoid (the chest walking into it, a hip) is a foul: the episode terminates there, so a
+knock-down always follows a strike with the right bodies. Contacts are counted per control step (the most contacts
+of any of its 4 substeps, per part). Empty ``striking_parts``: any body counts.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
@@ -36,18 +42,22 @@ from torch import Tensor
 from hetskills_runtime.character import rotations as R
 from hetskills_runtime.env.task import EpisodeStart, NoEpisodeMemory, TaskStep
 from hetskills_runtime.sim.backend import HumanoidState
+from hetskills_runtime.sim.model import TOUCH_GROUPS
 from hetskills_runtime.sim.observations import PROPRIO_DIM, proprioception, select_bodies
 from hetskills_runtime.sim.scene import Scene, StrikeTarget
 from skill_library.text_to_motion.history import StateHistory
 from skill_library.text_to_motion.task import neutral_state, standing_proprioception
 
 __all__ = ["StrikeTask", "StrikeTaskConfig", "TASK_DIM", "TARGET_NAME", "target_observation", "target_up", "reward_rot",
-           "reward_vel", "reward_prog", "reward_toward", "energy_penalty", "strike_terms", "make_strike_env"]
+           "reward_vel", "reward_prog", "reward_toward", "energy_penalty", "strike_terms", "make_strike_env", "STRIKING_PARTS",
+           "first_touch_fouls"]
 
 TASK_DIM = 6  # the target's base (3) and up axis (3), heading frame
 TARGET_NAME = "strike_target"
 WEIGHTS = {"rot": 0.6, "vel": 0.2, "prog": 0.1, "toward": 0.1}
 _UP = (0.0, 0.0, 1.0)
+STRIKING_PARTS: dict[str, tuple[str, ...]] = {"kick": ("left_leg", "right_leg"), "push": ("left_hand", "right_hand")}
+_PARTS = [name for name, _ in TOUCH_GROUPS]
 
 
 @dataclass
@@ -65,6 +75,12 @@ class StrikeTaskConfig:
     energy_clip: float = 0.1
     history_window: int = 60  # the prior's H_t
     history_frames: int = 6
+    striking_parts: list[str] = field(default_factory=list)  # TOUCH_GROUPS names allowed to strike; empty: any body
+
+    def __post_init__(self) -> None:
+        unknown = [p for p in self.striking_parts if p not in _PARTS[1:]]
+        if unknown:
+            raise ValueError(f"striking_parts: unknown part(s) {unknown}; expected some of {_PARTS[1:]}")
 
 
 # -- geometry and the reward terms (each a plain function of tensors) --------------------------------
@@ -134,6 +150,15 @@ def strike_terms(root_pos: Tensor, root_rot: Tensor, root_vel: Tensor, target_po
     return terms
 
 
+def first_touch_fouls(touch: Tensor, striking: list[int], struck: Tensor) -> tuple[Tensor, Tensor]:
+    """(fouled, struck) after a step: ``touch`` (n, G) contacts per part (column 0 the whole humanoid), ``striking`` the
+    columns of the parts allowed to strike, ``struck`` (n,) whether one of them has touched the target already. A step
+    whose contacts include other parts than the striking ones, before any strike, fouls."""
+    by_striker = touch[:, striking].sum(-1)
+    fouled = ~struck & (touch[:, 0] > by_striker)
+    return fouled, struck | (by_striker > 0)
+
+
 # -- the task --------------------------------------------------------------------------------------
 class StrikeTask(NoEpisodeMemory):
     def __init__(self, config: StrikeTaskConfig | None = None):
@@ -156,6 +181,8 @@ class StrikeTask(NoEpisodeMemory):
         self.start_distance = torch.ones(n)
         self.knocked = torch.zeros(n, dtype=torch.bool)
         self.knocked_at = torch.zeros(n)  # env.elapsed when knocked down
+        self.struck = torch.zeros(n, dtype=torch.bool)  # a striking part has touched the target
+        self.striking = [_PARTS.index(p) for p in self.cfg.striking_parts]
 
     def draw_targets(self, root_xy: Tensor) -> tuple[Tensor, Tensor]:
         """Random upright target poses ((n, 3), (n, 4) wxyz) ``min_distance``-``max_distance`` from ``root_xy`` (n, 2)."""
@@ -190,6 +217,7 @@ class StrikeTask(NoEpisodeMemory):
         self.start_distance[ids] = horizontal_distance(base.root_pos, target_pos)
         self.knocked[ids] = False
         self.knocked_at[ids] = 0.0
+        self.struck[ids] = False
         now = standing_proprioception(n, env.model.standing_height)  # heading-frame features: the same for every heading
         self.history.fill_constant(ids, now)
         self.last_proprio[ids] = now
@@ -213,7 +241,11 @@ class StrikeTask(NoEpisodeMemory):
         self.last_proprio = proprioception(r.body_pos, r.body_rot, r.body_vel, r.body_angvel)
         target_pos, target_rot = self.target_pose(r)
         tilt = StrikeTarget.tilt_angle(target_rot)
-        newly = ~self.knocked & (tilt > math.radians(cfg.knocked_angle))
+        if self.striking and r.object_touch is not None:
+            fouled, self.struck = first_touch_fouls(r.object_touch[:, self.index], self.striking, self.struck)
+        else:
+            fouled = torch.zeros_like(self.knocked)
+        newly = ~self.knocked & ~fouled & (tilt > math.radians(cfg.knocked_angle))
         self.knocked_at = torch.where(newly, env.elapsed, self.knocked_at)
         self.knocked = self.knocked | newly
         root = r.body_pos[:, 0]
@@ -222,9 +254,9 @@ class StrikeTask(NoEpisodeMemory):
         reward = sum(terms.values())
         fallen = root[:, 2] < cfg.fall_height
         truncated = self.knocked & (env.elapsed - self.knocked_at >= cfg.down_seconds - 1e-6)
-        return TaskStep(reward, terms, fallen, truncated,
+        return TaskStep(reward, terms, fallen | fouled, truncated,
                         {"target_distance": horizontal_distance(root, target_pos), "target_tilt": tilt, "knocked_down": self.knocked.clone(),
-                         "fallen": fallen})
+                         "fallen": fallen, "fouled": fouled})
 
 
 def make_strike_env(env_config=None, task: StrikeTaskConfig | None = None, seed: int = 0):

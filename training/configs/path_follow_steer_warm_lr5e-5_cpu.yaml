@@ -4,7 +4,7 @@
 # steering rule before PPO (training/stages/steering.py): 300 steps of 64 environments steered by the rule (the
 # straight walk when the target 0.5 s ahead is within 20 degrees of the heading, else the left or the right turn;
 # no residual; the latent noise of the exploration start), then 30 epochs of cross-entropy of every part's gate on
-# the rule's choices. The rule alone, no training (scripts/path_follow_steering_rule.py): 4/128 paths followed
+# the rule's choices. The rule alone, no training (scripts/gate_rule_eval.py): 4/128 paths followed
 # and 17 more reached the end too far behind, against 1/256 for 296 iterations of PPO over the 6334 prior.
 # Stage 4, path follow over the shipped text-to-motion prior of iteration 6334, with an instruction set chosen by
 # where each prompt takes the prior from standing (scripts/t2m_standing_starts.py, 6 perturbed rollouts of 4 s,

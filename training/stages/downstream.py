@@ -52,6 +52,7 @@ from ..algorithms.regularisers import LatentBound, LatentSmooth
 from ..critic import Critic
 from ..runner import OnPolicyRunner, rank_world
 from .text_to_motion import TextToMotionStage
+from .steering import warm_start_gates
 
 __all__ = ["LatentExplorationConfig", "latent_log_std", "DownstreamModelConfig", "LatentPPO", "load_prior_encoder",
            "prompt_tensor", "DownstreamStage"]
@@ -246,7 +247,11 @@ class DownstreamStage:
         self.critic.update_normalizer(batch)
 
     def train(self, iterations: int | None = None, log=None) -> dict:
-        self.runner.resume()
+        """Resumes the run, or on a fresh one warm-starts the gates first if the config's ``steering.env_steps`` > 0."""
+        resumed = self.runner.resume()
+        warm = getattr(self.cfg, "steering", None)
+        if not resumed and warm is not None and warm.env_steps > 0:
+            self.runner.samples += warm_start_gates(self, warm, log)
         return self.runner.learn(iterations, log)
 
     def encoder(self) -> LanguageGuidedEncoder:

@@ -5,7 +5,7 @@ The shared machinery (the latent PPO, the exploration schedule, the prior loadin
 path-follow prompts per part (:data:`~skill_library.language_prior.PATH_FOLLOW_PROMPTS`) and the path-follow env
 (:mod:`skill_library.path_follow.task`), exported as ``path_follow``
 (:class:`~skill_library.path_follow.encoder.PathFollowEncoder`). Rollouts of 32, 4 epochs. ``steering.env_steps > 0``
-warm-starts the gates on a fresh run (:mod:`training.stages.steering`).
+warm-starts the gates on the steering rule on a fresh run (:mod:`training.stages.steering`).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from ..runner import RunnerConfig
 from .downstream import (  # the moved names stay importable from here
     DownstreamModelConfig, DownstreamStage, LatentExplorationConfig, LatentPPO, latent_log_std, load_prior_encoder, prompt_tensor,
 )
-from .steering import SteeringConfig, warm_start_gates
+from .steering import SteeringConfig
 
 __all__ = ["PathFollowModelConfig", "PathFollowTrainConfig", "load_path_follow_config", "PathFollowStage", "DownstreamModelConfig",
            "DownstreamStage", "LatentExplorationConfig", "LatentPPO", "latent_log_std", "load_prior_encoder", "prompt_tensor"]
@@ -66,9 +66,3 @@ class PathFollowStage(DownstreamStage):
 
     def make_env(self, cfg: PathFollowTrainConfig):
         return make_path_follow_env(cfg.env, cfg.task, seed=self.env_seed)
-
-    def train(self, iterations: int | None = None, log=None) -> dict:
-        resumed = self.runner.resume()
-        if not resumed and self.cfg.steering.env_steps > 0:
-            self.runner.samples += warm_start_gates(self, self.cfg.steering, log)
-        return self.runner.learn(iterations, log)
