@@ -178,6 +178,15 @@ def test_the_export_loads_as_the_skill_encoder_and_the_skill_strikes(trained):
     assert down.schedule_complete.all() and down.progress == 1.0
     assert not skill.status(strike_state(n, quat(X, 70.0, n)), schedule, 0.2).schedule_complete.any()
     assert skill.status(strike_state(n, pelvis=0.2), schedule, 0.2).lost.all()
+    # Touches (columns: humanoid, left leg, right leg, left hand, right hand): row 0 kicks, row 1 walks into the target
+    # chest first; the kick checkpoint's legs strike, so row 1 is lost to a foul and its knock-down does not count.
+    touched = strike_state(n)
+    touched.object_touch = torch.tensor([[[2.0, 0, 2, 0, 0]], [[1.0, 0, 0, 0, 0]]])
+    fresh = skill.begin(strike_unit("kick"), SimpleNamespace(state=state, scene=scene, encoder=encoder))
+    status = skill.status(touched, fresh, 0.1)
+    assert status.lost.tolist() == [False, True] and status.lost_reason == "foul"
+    down = skill.status(strike_state(n, quat(X, 80.0, n)), fresh, 0.2)
+    assert down.schedule_complete.tolist() == [True, False] and down.lost.tolist() == [False, True]
     # A state of the character alone: the target where the program scene put it.
     alone = SimpleNamespace(**{k: getattr(state, k) for k in ("body_pos", "body_rot", "body_vel", "body_angvel")})
     torch.testing.assert_close(skill.goal(alone, schedule, 0.1)["task"], goal["task"])

@@ -406,10 +406,11 @@ def _failure(faulted: bool, low: bool, lost_reason: str) -> str:
 
 class _Rows:
     """Row selection of a SimReadout: the humanoid's bodies and, when the scene has free objects
-    (boxes, strike targets), their live poses, which the object skills read. ``rows`` None: every
+    (boxes, strike targets), their live poses and touches, which the object skills read. ``rows`` None: every
     row, the readout's own tensors (no copies)."""
 
     def __init__(self, readout, rows: Tensor | None):
-        for name in ("body_pos", "body_rot", "body_vel", "body_angvel", "object_pos", "object_rot", "object_vel", "object_angvel"):
+        for name in ("body_pos", "body_rot", "body_vel", "body_angvel", "object_pos", "object_rot", "object_vel", "object_angvel",
+                     "object_touch"):
             value = getattr(readout, name, None)
             setattr(self, name, value if value is None or rows is None else value[rows])

@@ -9,7 +9,8 @@ train and export the other style (``training/configs/strike_<style>_cpu.yaml``) 
 ``goal`` gives the proprioception, the history frames and the task observation (the target's base and up
 axis in the heading frame, as in training). ``status``: the schedule is complete once the target's tilt
 exceeds the ``knocked_down`` predicate's default angle (78 degrees); the character is lost on a fall (the
-pelvis below 0.3 m).
+pelvis below 0.3 m) or on a foul, as in training: the target first touched by another part than the style's
+striking parts (the legs for a kick, the hands for a push; ``SimReadout.object_touch``, when the state has it).
 
 The target's pose is read from ``state.object_pos`` / ``state.object_rot`` ((n, K, 3) / (n, K, 4), the
 scene's free objects in order) when the state carries them; a state of the character alone (the
@@ -31,7 +32,7 @@ from hetskills_runtime.skills import Skill, UnitStatus
 from skill_library.text_to_motion.history import StateHistory
 
 from .encoder import STRIKE_STYLES, StrikeEncoder, StrikeEncoderConfig
-from .task import TASK_DIM, StrikeTaskConfig, horizontal_distance, reward_prog, target_observation
+from .task import STRIKING_PARTS, TASK_DIM, StrikeTaskConfig, first_touch_fouls, horizontal_distance, reward_prog, target_observation, touch_columns
 
 KNOCKED_ANGLE = float(KnockedDown.model_fields["angle"].default)  # degrees
 
@@ -46,6 +47,8 @@ class StrikeSchedule:
     history: StateHistory
     last: Tensor  # (n, 289)
     style: str
+    struck: Tensor | None = None  # (n,) bool: a striking part has touched the target
+    fouled: Tensor | None = None  # (n,) bool: another part touched it first
 
 
 class StrikeSkill(Skill):
@@ -92,6 +95,7 @@ class StrikeSkill(Skill):
         schedule.history = StateHistory(n, PROPRIO_DIM, cfg.history_window, cfg.history_frames)
         schedule.last = proprioception(state.body_pos, state.body_rot, state.body_vel, state.body_angvel)
         schedule.history.fill_constant(torch.arange(n), schedule.last)
+        schedule.struck, schedule.fouled = torch.zeros(n, dtype=torch.bool), torch.zeros(n, dtype=torch.bool)
         return schedule
 
     @staticmethod
@@ -115,6 +119,12 @@ class StrikeSkill(Skill):
         target_pos, target_rot = self._target(state, condition)
         down = StrikeTarget.tilt_angle(target_rot) > math.radians(KNOCKED_ANGLE)
         fallen = state.body_pos[:, 0, 2] < self.task.fall_height
+        touch = getattr(state, "object_touch", None)
+        if touch is not None:
+            fouled, condition.struck = first_touch_fouls(touch[:, condition.index], touch_columns(STRIKING_PARTS[condition.style]),
+                                                         condition.struck)
+            condition.fouled |= fouled
         approach = reward_prog(condition.start_distance, horizontal_distance(state.body_pos[:, 0], target_pos))
         progress = float(torch.where(down, torch.ones_like(approach), 0.5 * approach).min())
-        return UnitStatus(schedule_complete=down, lost=fallen, lost_reason="fall", progress=progress)
+        # A fall is the executor's own "fall" (the same pelvis height); what else is lost here is a foul.
+        return UnitStatus(schedule_complete=down & ~condition.fouled, lost=fallen | condition.fouled, lost_reason="foul", progress=progress)

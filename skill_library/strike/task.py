@@ -50,7 +50,7 @@ from skill_library.text_to_motion.task import neutral_state, standing_propriocep
 
 __all__ = ["StrikeTask", "StrikeTaskConfig", "TASK_DIM", "TARGET_NAME", "target_observation", "target_up", "reward_rot",
            "reward_vel", "reward_prog", "reward_toward", "energy_penalty", "strike_terms", "make_strike_env", "STRIKING_PARTS",
-           "first_touch_fouls"]
+           "first_touch_fouls", "touch_columns"]
 
 TASK_DIM = 6  # the target's base (3) and up axis (3), heading frame
 TARGET_NAME = "strike_target"
@@ -150,6 +150,11 @@ def strike_terms(root_pos: Tensor, root_rot: Tensor, root_vel: Tensor, target_po
     return terms
 
 
+def touch_columns(parts) -> list[int]:
+    """The columns of ``SimReadout.object_touch`` (model.TOUCH_GROUPS) of the named parts."""
+    return [_PARTS.index(p) for p in parts]
+
+
 def first_touch_fouls(touch: Tensor, striking: list[int], struck: Tensor) -> tuple[Tensor, Tensor]:
     """(fouled, struck) after a step: ``touch`` (n, G) contacts per part (column 0 the whole humanoid), ``striking`` the
     columns of the parts allowed to strike, ``struck`` (n,) whether one of them has touched the target already. A step
@@ -182,7 +187,7 @@ class StrikeTask(NoEpisodeMemory):
         self.knocked = torch.zeros(n, dtype=torch.bool)
         self.knocked_at = torch.zeros(n)  # env.elapsed when knocked down
         self.struck = torch.zeros(n, dtype=torch.bool)  # a striking part has touched the target
-        self.striking = [_PARTS.index(p) for p in self.cfg.striking_parts]
+        self.striking = touch_columns(self.cfg.striking_parts)
 
     def draw_targets(self, root_xy: Tensor) -> tuple[Tensor, Tensor]:
         """Random upright target poses ((n, 3), (n, 4) wxyz) ``min_distance``-``max_distance`` from ``root_xy`` (n, 2)."""
