@@ -36,21 +36,51 @@ def test_the_rule_as_a_mixture_takes_the_chosen_candidate_whole():
         RuleMixture(["arm"], 4, SteeringRule(right=5))
 
 
-def test_a_fresh_run_fits_its_gates_to_the_rule_and_a_resumed_one_does_not(tmp_path):
+def tiny_stage(tmp_path, **steering):
     from training.stages.path_follow import PathFollowStage, load_path_follow_config
 
     skills = export_untrained_tracking(tmp_path / "skills", seed=0)
     overrides = {**TINY, "skills": str(skills), "runner.out": str(tmp_path / "run"), "env.num_envs": 4,
-                 "steering.env_steps": 40, "steering.epochs": 60, "steering.learning_rate": 3e-3}
-    stage = PathFollowStage(load_path_follow_config("training/configs/path_follow_cpu.yaml", overrides), prior=tiny_prior(),
-                            encode=fake_encode)
+                 **{f"steering.{k}": v for k, v in steering.items()}}
+    return PathFollowStage(load_path_follow_config("training/configs/path_follow_cpu.yaml", overrides), prior=tiny_prior(),
+                           encode=fake_encode)
+
+
+def test_a_fresh_run_fits_its_gates_to_the_rule_and_a_resumed_one_does_not(tmp_path):
+    settings = {"env_steps": 40, "epochs": 60, "learning_rate": 3e-3}
+    stage = tiny_stage(tmp_path, **settings)
     lines = []
     stage.train(1, log=lines.append)
     agreement = [line["steering_agreement"] for line in lines if "warmstart_epoch" in line]
     assert len(agreement) == 60 and agreement[-1] > 0.9 and agreement[-1] > agreement[0]
     assert stage.runner.samples == 160 + 4 * 4  # the warm start's samples count, then one iteration of 4 envs x 4 steps
-    again = PathFollowStage(load_path_follow_config("training/configs/path_follow_cpu.yaml", overrides), prior=tiny_prior(),
-                            encode=fake_encode)
+    again = tiny_stage(tmp_path, **settings)
     lines.clear()
     again.train(2, log=lines.append)
     assert lines and not any("warmstart_epoch" in line for line in lines)  # resumed: no second warm start
+
+
+def test_the_critic_warm_start_fits_the_rule_returns(tmp_path):
+    from training.algorithms.ppo import generalized_advantages
+    from training.stages.steering import fit_critic, rule_rollout
+
+    stage = tiny_stage(tmp_path, critic_rounds=3, critic_epochs=40, learning_rate=3e-3)
+    data = rule_rollout(stage, stage.cfg.steering, 30)
+    assert data.critic_inputs.shape[:2] == data.rewards.shape == data.dones.shape == (30, 4) and len(data.choices) == 120
+    steps, n = data.rewards.shape
+    inputs = data.critic_inputs.reshape(steps * n, -1)
+
+    def return_error() -> float:  # against the returns under the critic's own values (the fit's target)
+        with torch.no_grad():
+            values = stage.critic(inputs).reshape(steps, n)
+            rewards = data.rewards.clone()
+            for t, ids, final in data.finals:
+                rewards[t, ids] += 0.99 * stage.critic(final)
+            target = generalized_advantages(rewards, data.dones, values, stage.critic(data.last), 0.99, 0.95) + values
+            return float(((values - target) ** 2).mean())
+
+    before = return_error()
+    lines = []
+    fit_critic(stage, data, stage.cfg.steering, log=lines.append)
+    assert [line["critic_warmstart_round"] for line in lines] == [1, 2, 3]
+    assert return_error() < 0.5 * before

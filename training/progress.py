@@ -56,9 +56,11 @@ class TrainingDisplay:
             self._live = None
 
     def update(self, stats: dict) -> None:
-        if "warmstart_epoch" in stats:
-            figures = " ".join(f"{k}={v:.4g}" for k, v in stats.items() if k != "warmstart_epoch")
-            self.console.print(f"warm start epoch {stats['warmstart_epoch']}: {figures}", highlight=False)
+        if "iteration" not in stats:  # a warm start's line (the gates' epochs, the critic's rounds)
+            step = next((f"{k.replace('warmstart', 'warm start').replace('_', ' ')} {v}" for k, v in stats.items()
+                         if k.endswith(("_epoch", "_round"))), "warm start")
+            figures = " ".join(f"{k}={v:.4g}" for k, v in stats.items() if not k.endswith(("_epoch", "_round")))
+            self.console.print(f"{step}: {figures}", highlight=False)
             return
         self.latest = stats
         self.progress.update(self.task, completed=stats["iteration"])

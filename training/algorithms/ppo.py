@@ -69,6 +69,20 @@ def value_loss(values: Tensor, returns: Tensor) -> Tensor:
     return ((values - returns) ** 2).mean()
 
 
+def generalized_advantages(rewards: Tensor, dones: Tensor, values: Tensor, last_values: Tensor, gamma: float, lam: float) -> Tensor:
+    """(T, N) GAE(lambda) advantages of a rollout: ``rewards``, ``dones`` (1.0 where the episode ended at that step)
+    and ``values`` (T, N), ``last_values`` (N,) the values of the states after the last step."""
+    advantages = torch.zeros_like(values)
+    advantage = torch.zeros_like(last_values)
+    for t in reversed(range(len(values))):
+        next_values = last_values if t == len(values) - 1 else values[t + 1]
+        not_done = 1.0 - dones[t]
+        delta = rewards[t] + gamma * next_values * not_done - values[t]
+        advantage = delta + gamma * lam * not_done * advantage
+        advantages[t] = advantage
+    return advantages
+
+
 class RolloutStorage:
     """T steps of N environments; ``obs_sizes`` names the observation groups (or one int: a flat ``obs``).
 
@@ -114,13 +128,7 @@ class RolloutStorage:
         return self.observations.flattened()
 
     def compute_returns(self, last_values: Tensor, gamma: float, lam: float) -> None:
-        advantage = torch.zeros(self.num_envs)
-        for t in reversed(range(self.steps)):
-            next_values = last_values if t == self.steps - 1 else self.values[t + 1]
-            not_done = 1.0 - self.dones[t]
-            delta = self.rewards[t] + gamma * next_values * not_done - self.values[t]
-            advantage = delta + gamma * lam * not_done * advantage
-            self.advantages[t] = advantage
+        self.advantages = generalized_advantages(self.rewards, self.dones, self.values, last_values, gamma, lam)
         self.returns = self.advantages + self.values
         self.step = 0
 

@@ -16,14 +16,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from torch import nn
+from torch import Tensor, nn
 
 from skill_library.gate_rules import RuleMixture
 from skill_library.language_prior import LanguageGuidedPolicy
 from skill_library.path_follow.steering import SteeringRule
 from skill_library.strike.steering import StrikeApproachRule
 
-__all__ = ["GateWarmStart", "SteeringConfig", "StrikeSteeringConfig", "warm_start_gates"]
+from ..algorithms.ppo import generalized_advantages
+from ..algorithms.storage import select
+from ..critic import flat
+
+__all__ = ["GateWarmStart", "SteeringConfig", "StrikeSteeringConfig", "RuleRollout", "rule_rollout", "fit_gates", "fit_critic",
+           "warm_start_gates"]
 
 
 @dataclass
@@ -31,6 +36,10 @@ class GateWarmStart:
     env_steps: int = 0  # steps of the rule-steered rollout (x num_envs samples); 0: no warm start
     epochs: int = 30
     learning_rate: float = 1.0e-3
+    # The critic's warm start on the same rollout (0: none): rounds of fitting it to the GAE(lambda) returns of the
+    # rule's rewards under its own values, critic_epochs each, so PPO's first advantages are not an untrained critic's.
+    critic_rounds: int = 0
+    critic_epochs: int = 10
 
 
 @dataclass
@@ -43,37 +52,55 @@ class StrikeSteeringConfig(GateWarmStart, StrikeApproachRule):
     """Strike's: the approach-and-strike rule's fields, then the warm start's."""
 
 
-def warm_start_gates(stage, cfg: GateWarmStart, log=None) -> int:
-    """Fits the gates of ``stage.policy`` (a LanguageGuidedPolicy) to the rule on a rule-steered rollout of
-    ``cfg.env_steps`` steps (latent noise of the stage's exploration start); returns the samples used."""
+@dataclass
+class RuleRollout:
+    gate_inputs: dict[str, Tensor]  # (T * N, ...) the mixture's observation groups, step-major
+    choices: Tensor  # (T * N,) the rule's prompt
+    critic_inputs: Tensor  # (T, N, D) flat observations
+    rewards: Tensor  # (T, N)
+    dones: Tensor  # (T, N) 1.0 where an episode ended (terminated or truncated)
+    finals: list[tuple[int, Tensor, Tensor]]  # per step with truncations: (t, env ids, their last flat observations)
+    last: Tensor  # (N, D) the observation after the last step
+
+
+def rule_rollout(stage, rule, env_steps: int) -> RuleRollout:
+    """Rolls the frozen prior out under ``rule`` (one-hot gates, no residual, the exploration start's latent noise)."""
     policy, env, generator = stage.policy, stage.env, stage.generator
-    mixture = policy.mixture
-    if not mixture.use_prior:
-        raise ValueError("steering warm start: the no-prior ablation has no gates")
-    # The same frozen prior and decoder, the rule in place of the trainable mixture.
-    steered = LanguageGuidedPolicy(policy.prior, RuleMixture(policy.part_names, mixture.num_branches, cfg), policy.decoder)
+    steered = LanguageGuidedPolicy(policy.prior, RuleMixture(policy.part_names, policy.mixture.num_branches, rule), policy.decoder)
     std = float(torch.exp(torch.tensor(stage.cfg.exploration.log_std_start)))
-    observations, choices = [], []
+    gate_inputs, choices, critic_inputs, rewards, dones, finals = [], [], [], [], [], []
     obs = env.reset()
     with torch.no_grad():
-        for _ in range(cfg.env_steps):
-            mixture.update_normalizers(obs)
+        for t in range(env_steps):
+            policy.mixture.update_normalizers(obs)
             stage.critic.update_normalizer(obs)
             latent, alpha = steered.latents(obs)
-            observations.append({k: obs[k] for k in ("proprioception", "history", "task")})
+            gate_inputs.append({k: obs[k] for k in ("proprioception", "history", "task")})
             choices.append(alpha[policy.part_names[0]].argmax(-1))  # one-hot, the same prompt for every part
-            obs = env.step(policy.decode(obs, latent + std * torch.randn(latent.shape, generator=generator)))[0]
-    data = {k: torch.cat([o[k] for o in observations]) for k in observations[0]}
-    labels = torch.cat(choices)
+            critic_inputs.append(flat(obs))
+            obs, reward, terminated, truncated, info = env.step(policy.decode(obs, latent + std * torch.randn(latent.shape, generator=generator)))
+            rewards.append(reward.float())
+            dones.append((terminated | truncated).float())
+            if truncated.any():
+                ids, rows = info["done_ids"], truncated[info["done_ids"]]
+                finals.append((t, ids[rows], flat(select(info["final_observation"], rows))))
+    return RuleRollout({k: torch.cat([o[k] for o in gate_inputs]) for k in gate_inputs[0]}, torch.cat(choices),
+                       torch.stack(critic_inputs), torch.stack(rewards), torch.stack(dones), finals, flat(obs))
+
+
+def fit_gates(stage, data: RuleRollout, cfg: GateWarmStart, log=None) -> None:
+    """Cross-entropy of every part's gate on the rule's choices."""
+    mixture, generator = stage.policy.mixture, stage.generator
     gates = [p for net in mixture.gates.values() for p in net.parameters()]
     opt = torch.optim.Adam(gates, lr=cfg.learning_rate)
+    labels = data.choices
     batch, total = 512, len(labels)
     for epoch in range(cfg.epochs):
         order = torch.randperm(total, generator=generator)
         agree = 0.0
         for k in range(0, total, batch):
             idx = order[k : k + batch]
-            weights = mixture.weights({key: v[idx] for key, v in data.items()})
+            weights = mixture.weights({key: v[idx] for key, v in data.gate_inputs.items()})
             loss = sum(nn.functional.nll_loss(torch.log(w.clamp_min(1e-8)), labels[idx]) for w in weights.values()) / len(weights)
             opt.zero_grad()
             loss.backward()
@@ -81,4 +108,42 @@ def warm_start_gates(stage, cfg: GateWarmStart, log=None) -> int:
             agree += float(sum((w.argmax(-1) == labels[idx]).float().sum() for w in weights.values())) / len(weights)
         if log:
             log({"warmstart_epoch": epoch + 1, "steering_loss": float(loss.detach()), "steering_agreement": agree / total})
-    return total
+
+
+def fit_critic(stage, data: RuleRollout, cfg: GateWarmStart, log=None) -> None:
+    """``critic_rounds`` rounds: the GAE(lambda) returns of the rule's rewards under the critic's values now (a
+    truncated episode bootstraps from its last state, as PPO does), then ``critic_epochs`` of regression on them."""
+    critic, generator, ppo = stage.critic, stage.generator, stage.cfg.algorithm
+    opt = torch.optim.Adam(critic.parameters(), lr=cfg.learning_rate)
+    steps, n = data.rewards.shape
+    inputs = data.critic_inputs.reshape(steps * n, -1)
+    batch = 512
+    for round_ in range(cfg.critic_rounds):
+        with torch.no_grad():
+            values = critic(inputs).reshape(steps, n)
+            rewards = data.rewards.clone()
+            for t, ids, final in data.finals:
+                rewards[t, ids] += ppo.gamma * critic(final)
+            returns = (generalized_advantages(rewards, data.dones, values, critic(data.last), ppo.gamma, ppo.gae_lambda) + values).flatten()
+        for _ in range(cfg.critic_epochs):
+            order = torch.randperm(len(returns), generator=generator)
+            for k in range(0, len(returns), batch):
+                idx = order[k : k + batch]
+                loss = nn.functional.mse_loss(critic(inputs[idx]), returns[idx])
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+        if log:
+            log({"critic_warmstart_round": round_ + 1, "critic_loss": float(loss.detach()), "mean_return": float(returns.mean())})
+
+
+def warm_start_gates(stage, cfg: GateWarmStart, log=None) -> int:
+    """Fits the gates of ``stage.policy`` (a LanguageGuidedPolicy) to the rule (``cfg``) on a rule-steered rollout of
+    ``cfg.env_steps`` steps, and the critic to its returns if ``cfg.critic_rounds``; returns the samples used."""
+    if not stage.policy.mixture.use_prior:
+        raise ValueError("steering warm start: the no-prior ablation has no gates")
+    data = rule_rollout(stage, cfg, cfg.env_steps)
+    fit_gates(stage, data, cfg, log)
+    if cfg.critic_rounds > 0:
+        fit_critic(stage, data, cfg, log)
+    return len(data.choices)

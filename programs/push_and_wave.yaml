@@ -1,0 +1,32 @@
+# Strike, then text to motion: the humanoid walks up to a target standing 3 m ahead and a little to its left,
+# pushes it over with both hands, comes to a stop, then waves both hands. The strike unit is the stage-4 skill
+# trained in the push style (a gate over the frozen text-to-motion prior's walking and pushing prompts and a
+# residual: docs/downstream.md); a first touch of the target with anything but the hands is a foul and fails the
+# unit. Then 1.5 s of "a person stands still" and the wave, both text-to-motion units; one frozen decoder under all
+# three. Measured: docs/programs.md.
+name: push_and_wave
+description: A humanoid walks up to a target, pushes it over with both hands, comes to a stop, then waves both hands.
+scene:
+  objects:
+    - {kind: strike_target, name: target, position: [3.0, 1.0, 0.0]}
+units:
+  - name: push_it_over
+    skill: strike
+    initialization:
+      spawn: {position: [0.0, 0.0], heading: 0.0}
+    condition: {target: target, style: push}
+    terminate:
+      kind: any
+      of:
+        - {kind: knocked_down, object: target, angle: 78, frames: 15}
+        - {kind: timeout, seconds: 12}
+  - name: come_to_a_stop
+    skill: text_to_motion
+    initialization: {from_previous: true, memory: keep}
+    condition: {prompt: a person stands still}
+    terminate: {kind: duration, seconds: 1.5}
+  - name: wave
+    skill: text_to_motion
+    initialization: {from_previous: true, memory: keep}
+    condition: {prompt: a person waves both hands}
+    terminate: {kind: duration, seconds: 3.0}
