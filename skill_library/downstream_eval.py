@@ -104,12 +104,14 @@ class SuccessRule:
     met: Callable  # (task, readout, TaskStep) -> (N,) bool: the condition holds at this step
     at_end: bool = False  # True: judged on the episode's last step (and not terminated); False: at any step
     close_mean_distance: float | None = None  # "followed closely": a success whose mean info["target_distance"] is below this
+    start_distance_bins: tuple[float, ...] | None = None  # m, edges: success is also reported per start distance to the target
 
 
 RULES: dict[str, SuccessRule] = {
     "path_follow": SuccessRule("ends with the target at the path's end, not terminated (never 1.5 m off the target, no fall)",
                                path_follow_met, at_end=True, close_mean_distance=PATH_FOLLOW_MEAN_DISTANCE),
-    "strike": SuccessRule("the target tilted past the knocked-down angle (78 deg) before the episode ended", strike_met),
+    "strike": SuccessRule("the target tilted past the knocked-down angle (78 deg) before the episode ended", strike_met,
+                          start_distance_bins=(0.5, 3.0, 6.0, 10.0)),
     "pick_up": SuccessRule("the box's lowest corner reached the lift target height (0.8 m)", pick_up_met),
     "carry_to": SuccessRule(f"at some step: the path's target at its end, the root within {REACH_RADIUS:g} m of the path's end, "
                             "the box held (lowest corner above the drop height, both hands within the grasp radius)", carry_to_met),
@@ -192,6 +194,7 @@ class EpisodeResult:
     mean_jerk: float | None = None  # m/s^3, mean over the steps and bodies of the body positions' third difference
     mean_root_speed: float | None = None  # m/s, horizontal, a task with a moving target (path_follow, carry_to)
     mean_toward_target: float | None = None  # mean cos(root velocity, direction to the target): 1 walks at it, 0 across
+    start_target_distance: float | None = None  # m, info["target_distance"] after the episode's first step
 
 
 @dataclass
@@ -205,6 +208,7 @@ class DownstreamEval:
     extra: dict = field(default_factory=dict)
     recorded: EpisodeRecorder | None = None  # the first episodes' poses, with evaluate_downstream(..., video=N)
     close_mean_distance: float | None = None  # the rule's "followed closely" bound (path_follow), see closely_followed
+    start_distance_bins: tuple[float, ...] | None = None  # the rule's, see by_start_distance
 
     @property
     def success_rate(self) -> float:
@@ -218,6 +222,23 @@ class DownstreamEval:
                 for e in self.episodes)
         return {"mean_distance_below_m": self.close_mean_distance, "episodes": k,
                 "rate": json_number(k / len(self.episodes) if self.episodes else float("nan"))}
+
+    def by_start_distance(self) -> list[dict] | None:
+        """Success per bin of the start distance to the target (the rule's ``start_distance_bins``; None without them).
+        An episode beyond the last edge counts in the last bin, one before the first in the first."""
+        edges = self.start_distance_bins
+        if not edges:
+            return None
+        rows = []
+        for k, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+            last = k == len(edges) - 2
+            inside = [e for e in self.episodes if e.start_target_distance is not None
+                      and (k == 0 or e.start_target_distance >= lo) and (last or e.start_target_distance < hi)]
+            ok = sum(e.success for e in inside)
+            rows.append({"from_m": lo, "to_m": hi, "episodes": len(inside), "successes": ok,
+                         "rate": json_number(ok / len(inside) if inside else float("nan")),
+                         "reasons": {r: sum(e.reason == r for e in inside) for r in REASONS if any(e.reason == r for e in inside)}})
+        return rows
 
     @property
     def mean_reward(self) -> float:
@@ -248,6 +269,7 @@ class DownstreamEval:
                 "mean_reward": json_number(self.mean_reward), "mean_length_steps": json_number(self.mean_length),
                 "mean_length_s": json_number(self.mean_length * self.dt), "reasons": self.reasons(), "naturalness": self.naturalness(),
                 "following": self.following(), "closely_followed": self.closely_followed(),
+                "by_start_distance": self.by_start_distance(),
                 "wall_time_s": self.wall_time_s,
                 "extra": self.extra, "episode_results": [{k: json_number(v) for k, v in vars(e).items()} for e in self.episodes],
                 "gates": self.gates}
@@ -357,6 +379,7 @@ def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str
     task.evaluate = evaluate
     reward, length = torch.zeros(n, dtype=torch.float64), torch.zeros(n, dtype=torch.long)
     met_any, distance_sum = torch.zeros(n, dtype=torch.bool), torch.zeros(n, dtype=torch.float64)
+    start_distance = torch.full((n,), float("nan"), dtype=torch.float64)
     gated = hasattr(policy, "latents") and getattr(getattr(policy, "mixture", None), "use_prior", True)
     parts = list(policy.part_names) if gated else []
     weights: dict[str, list[list[float]]] = {p: [] for p in parts}
@@ -383,6 +406,7 @@ def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str
                 met_any |= step_info["met"]
                 if "target_distance" in info:
                     distance_sum += info["target_distance"].double()
+                    start_distance = torch.where(length == 1, info["target_distance"].double(), start_distance)
                 if follows_target:
                     speed_sum += step_info["speed"]
                     toward_sum += step_info["toward"]
@@ -399,11 +423,13 @@ def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str
                         results.append(EpisodeResult(i + n * int(done_count[i]), ok, reason, float(reward[i]), steps, mean_d,
                                                      natural["mean_joint_power"], natural["mean_jerk"],
                                                      float(speed_sum[i] / steps) if follows_target else None,
-                                                     float(toward_sum[i] / steps) if follows_target else None))
+                                                     float(toward_sum[i] / steps) if follows_target else None,
+                                                     None if start_distance[i].isnan() else float(start_distance[i])))
                         done_count[i] += 1
                         if progress is not None:
                             progress(len(results), episodes)
                     reward[i], length[i], met_any[i], distance_sum[i], speed_sum[i], toward_sum[i] = 0.0, 0, False, 0.0, 0.0, 0.0
+                    start_distance[i] = float("nan")
                 if options is not None and "done_ids" in info:  # the restarted episodes start as the options say, too
                     ids = info["done_ids"]
                     env.reset(ids, {k: v[ids] if torch.is_tensor(v) and v.ndim and len(v) == n else v for k, v in options.items()})
@@ -415,7 +441,8 @@ def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str
              "dt": env.dt, "weights": weights}
     results.sort(key=lambda e: e.index)
     return DownstreamEval(skill, rule.text, results, env.dt, round(time.perf_counter() - begin, 2), gates,
-                          {"num_envs": n, "max_episode_seconds": env.cfg.max_episode_seconds}, recorder, rule.close_mean_distance)
+                          {"num_envs": n, "max_episode_seconds": env.cfg.max_episode_seconds}, recorder, rule.close_mean_distance,
+                          rule.start_distance_bins)
 
 
 # -- the video -------------------------------------------------------------------------------------------------------------
@@ -533,7 +560,10 @@ def summary_rows(result: DownstreamEval) -> list[tuple[str, str]]:
     close = result.closely_followed()
     closely = [] if close is None else [(f"followed closely (mean distance < {close['mean_distance_below_m']:g} m)",
                                          f"{100 * close['rate']:.1f}% ({close['episodes']}/{n})")]
-    return [("episodes", str(n)), ("success rate", f"{100 * result.success_rate:.1f}% ({ok}/{n})"), *closely,
+    by_distance = [(f"  start distance {b['from_m']:g}-{b['to_m']:g} m", f"{100 * b['rate']:.1f}% ({b['successes']}/{b['episodes']})"
+                    + (f"; {', '.join(f'{k} {v}' for k, v in b['reasons'].items() if k != 'success')}" if b["episodes"] > b["successes"] else ""))
+                   for b in result.by_start_distance() or [] if b["episodes"]]
+    return [("episodes", str(n)), ("success rate", f"{100 * result.success_rate:.1f}% ({ok}/{n})"), *by_distance, *closely,
             ("mean episode reward", f"{result.mean_reward:.3f}"),
             ("mean episode length", f"{result.mean_length:.1f} steps ({result.mean_length * result.dt:.2f} s)"),
             ("failures", ", ".join(f"{k} {reasons[k]}" for k in REASONS[1:])),

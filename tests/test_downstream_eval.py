@@ -167,6 +167,21 @@ def test_strike_success_is_a_knocked_down_target(skills):
     assert all(e.length == 9 for e in upright.episodes)
 
 
+def test_strike_reports_success_per_start_distance(skills):
+    down, far = (_run("strike", skills, episodes=3, max_seconds=0.3, options=o) for o in (_lying_target, _standing_target))
+    assert all(abs(e.start_target_distance - 1.0) < 0.1 for e in down.episodes)  # the root starts at the origin
+    assert all(abs(e.start_target_distance - 6.0) < 0.1 for e in far.episodes)
+    near_bin, mid_bin, far_bin = down.by_start_distance()
+    assert (near_bin["from_m"], near_bin["to_m"], near_bin["episodes"], near_bin["successes"]) == (0.5, 3.0, 3, 3)
+    assert mid_bin["episodes"] == far_bin["episodes"] == 0
+    far_bins = far.by_start_distance()
+    assert far_bins[2]["episodes"] == 3 and far_bins[2]["successes"] == 0 and far_bins[2]["reasons"] == {"timeout": 3}
+    assert far.to_dict()["by_start_distance"] == far_bins
+    rows = dict(D.summary_rows(far))
+    assert rows["  start distance 6-10 m"] == "0.0% (0/3); timeout 3"
+    assert _run("pick_up", skills, episodes=1, max_seconds=0.1).by_start_distance() is None  # no bins in its rule
+
+
 def test_path_follow_success_is_the_paths_end_reached_close(skills):
     def short_hold(manifest):
         manifest["training"]["config"]["task"]["hold_seconds"] = 0.1
