@@ -84,3 +84,23 @@ def test_the_critic_warm_start_fits_the_rule_returns(tmp_path):
     fit_critic(stage, data, stage.cfg.steering, log=lines.append)
     assert [line["critic_warmstart_round"] for line in lines] == [1, 2, 3]
     assert return_error() < 0.5 * before
+
+
+def test_dagger_rounds_label_the_fitted_gates_states_with_the_rule_and_refit(tmp_path):
+    from training.stages.steering import gate_choices, rule_rollout
+
+    settings = {"env_steps": 30, "epochs": 40, "learning_rate": 3e-3, "dagger_rounds": 2}
+    stage = tiny_stage(tmp_path, **settings)
+    lines = []
+    stage.train(0, log=lines.append)
+    assert stage.runner.samples == 3 * 30 * 4  # the rule's rollout and two rounds under the gates
+    rounds = [line for line in lines if "dagger_round" in line]
+    assert [line["dagger_round"] for line in rounds] == [1, 2] and all(0.0 <= line["gates_as_rule"] <= 1.0 for line in rounds)
+    fits = [line for line in lines if "warmstart_epoch" in line]
+    assert len(fits) == 3 * 40  # one fit, then one refit per round on all the data so far
+    prompts = {k for line in fits for k in line if k.startswith("agreement_prompt")}
+    assert prompts and all(0.0 <= line[k] <= 1.0 for line in fits for k in prompts if k in line)
+    # Under the gates, the labels are still the rule's: the rule's choice on each visited state.
+    data = rule_rollout(stage, stage.cfg.steering, 10, steer_with_gates=True)
+    assert torch.equal(data.choices, stage.cfg.steering.choice(data.gate_inputs["task"]))
+    assert gate_choices(stage, data).shape == data.choices.shape

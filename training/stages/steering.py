@@ -28,7 +28,7 @@ from ..algorithms.storage import select
 from ..critic import flat
 
 __all__ = ["GateWarmStart", "SteeringConfig", "StrikeSteeringConfig", "RuleRollout", "rule_rollout", "fit_gates", "fit_critic",
-           "warm_start_gates"]
+           "warm_start_gates", "gate_choices"]
 
 
 @dataclass
@@ -40,6 +40,10 @@ class GateWarmStart:
     # rule's rewards under its own values, critic_epochs each, so PPO's first advantages are not an untrained critic's.
     critic_rounds: int = 0
     critic_epochs: int = 10
+    # DAgger rounds after the first fit: env_steps more under the fitted gates, labelled by the rule, added to the data,
+    # and the gates refitted. The rule's own rollout never shows the states where the fitted gates go wrong (a blend
+    # of walk and push near the target, a late turn), which is where a closed loop of fitted gates drifts off it.
+    dagger_rounds: int = 0
 
 
 @dataclass
@@ -63,10 +67,13 @@ class RuleRollout:
     last: Tensor  # (N, D) the observation after the last step
 
 
-def rule_rollout(stage, rule, env_steps: int) -> RuleRollout:
-    """Rolls the frozen prior out under ``rule`` (one-hot gates, no residual, the exploration start's latent noise)."""
+def rule_rollout(stage, rule, env_steps: int, steer_with_gates: bool = False) -> RuleRollout:
+    """Rolls the frozen prior out under ``rule`` (one-hot gates, no residual, the exploration start's latent noise), or
+    with ``steer_with_gates`` under the stage's own mixture (its gates as they are now), labelled with the rule's
+    choices all the same (a DAgger round: the states the fitted gates reach, with what the rule would pick there)."""
     policy, env, generator = stage.policy, stage.env, stage.generator
-    steered = LanguageGuidedPolicy(policy.prior, RuleMixture(policy.part_names, policy.mixture.num_branches, rule), policy.decoder)
+    steered = policy if steer_with_gates else \
+        LanguageGuidedPolicy(policy.prior, RuleMixture(policy.part_names, policy.mixture.num_branches, rule), policy.decoder)
     std = float(torch.exp(torch.tensor(stage.cfg.exploration.log_std_start)))
     gate_inputs, choices, critic_inputs, rewards, dones, finals = [], [], [], [], [], []
     obs = env.reset()
@@ -74,9 +81,9 @@ def rule_rollout(stage, rule, env_steps: int) -> RuleRollout:
         for t in range(env_steps):
             policy.mixture.update_normalizers(obs)
             stage.critic.update_normalizer(obs)
-            latent, alpha = steered.latents(obs)
+            latent, _ = steered.latents(obs)
             gate_inputs.append({k: obs[k] for k in ("proprioception", "history", "task")})
-            choices.append(alpha[policy.part_names[0]].argmax(-1))  # one-hot, the same prompt for every part
+            choices.append(rule.choice(obs["task"]))  # the same prompt for every part
             critic_inputs.append(flat(obs))
             obs, reward, terminated, truncated, info = env.step(policy.decode(obs, latent + std * torch.randn(latent.shape, generator=generator)))
             rewards.append(reward.float())
@@ -95,9 +102,10 @@ def fit_gates(stage, data: RuleRollout, cfg: GateWarmStart, log=None) -> None:
     opt = torch.optim.Adam(gates, lr=cfg.learning_rate)
     labels = data.choices
     batch, total = 512, len(labels)
+    counts = torch.bincount(labels, minlength=mixture.num_branches).float()
     for epoch in range(cfg.epochs):
         order = torch.randperm(total, generator=generator)
-        agree = 0.0
+        hits = torch.zeros(mixture.num_branches)  # per prompt the rule chose: samples where a part's gate agreed
         for k in range(0, total, batch):
             idx = order[k : k + batch]
             weights = mixture.weights({key: v[idx] for key, v in data.gate_inputs.items()})
@@ -105,9 +113,12 @@ def fit_gates(stage, data: RuleRollout, cfg: GateWarmStart, log=None) -> None:
             opt.zero_grad()
             loss.backward()
             opt.step()
-            agree += float(sum((w.argmax(-1) == labels[idx]).float().sum() for w in weights.values())) / len(weights)
+            for w in weights.values():
+                hits += torch.bincount(labels[idx], weights=(w.argmax(-1) == labels[idx]).float(), minlength=len(hits)) / len(weights)
         if log:
-            log({"warmstart_epoch": epoch + 1, "steering_loss": float(loss.detach()), "steering_agreement": agree / total})
+            # A rare choice (strike's strike prompt) can be missed at a high overall agreement: its own share is logged too.
+            log({"warmstart_epoch": epoch + 1, "steering_loss": float(loss.detach()), "steering_agreement": float(hits.sum()) / total,
+                 **{f"agreement_prompt{m}": round(float(hits[m] / counts[m]), 4) for m in range(len(hits)) if counts[m]}})
 
 
 def fit_critic(stage, data: RuleRollout, cfg: GateWarmStart, log=None) -> None:
@@ -144,6 +155,21 @@ def warm_start_gates(stage, cfg: GateWarmStart, log=None) -> int:
         raise ValueError("steering warm start: the no-prior ablation has no gates")
     data = rule_rollout(stage, cfg, cfg.env_steps)
     fit_gates(stage, data, cfg, log)
-    if cfg.critic_rounds > 0:
+    samples, gate_inputs, choices = len(data.choices), data.gate_inputs, data.choices
+    for round_ in range(cfg.dagger_rounds):
+        data = rule_rollout(stage, cfg, cfg.env_steps, steer_with_gates=True)
+        samples += len(data.choices)
+        gate_inputs = {k: torch.cat([v, data.gate_inputs[k]]) for k, v in gate_inputs.items()}
+        choices = torch.cat([choices, data.choices])
+        if log:
+            log({"dagger_round": round_ + 1, "gates_as_rule": round(float((data.choices == gate_choices(stage, data)).float().mean()), 4)})
+        fit_gates(stage, RuleRollout(gate_inputs, choices, *(None,) * 5), cfg, log)
+    if cfg.critic_rounds > 0:  # on the last rollout: the gates PPO starts from, after any DAgger round
         fit_critic(stage, data, cfg, log)
-    return len(data.choices)
+    return samples
+
+
+@torch.no_grad()
+def gate_choices(stage, data: RuleRollout) -> Tensor:
+    """The first part's gate argmax on the rollout's states."""
+    return stage.policy.mixture.weights(data.gate_inputs)[stage.policy.part_names[0]].argmax(-1)
