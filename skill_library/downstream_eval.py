@@ -8,7 +8,7 @@ counts whatever its length. Per episode: success by the task's rule (:data:`RULE
 and why it ended (``success``, ``fall``, ``lost``: the task's other terminations, off the path or the box dropped,
 ``foul``: a strike target first touched by a body that may not strike it, ``fault``: a simulation fault,
 ``timeout``: the env's time limit, ``missed``: the task's own end without success).
-The gate weights ``alpha`` (parts x M prompts) of every step of episode 0 are recorded (:func:`draw_gate_heatmap`
+The gate weights ``alpha`` (parts x M prompts) of every step of one episode (0 unless ``gate_episode``) are recorded (:func:`draw_gate_heatmap`
 draws them as the paper's fig. MoE_weight). With ``video=N`` the first ``N`` episodes are recorded step by step (the
 humanoid's qpos, the free objects' and the mocap platforms' poses, the path of a task with one) until each ends, and
 :func:`render_episode_video` draws them after the loop as a grid MP4 (:func:`~hetskills_runtime.record.replay.render_tracks`).
@@ -204,7 +204,7 @@ class DownstreamEval:
     episodes: list[EpisodeResult]
     dt: float
     wall_time_s: float
-    gates: dict = field(default_factory=dict)  # parts, prompts, weights {part: [[alpha_m] per step]} of episode 0
+    gates: dict = field(default_factory=dict)  # parts, prompts, weights {part: [[alpha_m] per step]} of one episode ("episode")
     extra: dict = field(default_factory=dict)
     recorded: EpisodeRecorder | None = None  # the first episodes' poses, with evaluate_downstream(..., video=N)
     close_mean_distance: float | None = None  # the rule's "followed closely" bound (path_follow), see closely_followed
@@ -339,15 +339,18 @@ def toward_target(velocity: Tensor, root_xy: Tensor, target_xy: Tensor) -> Tenso
 
 @torch.no_grad()
 def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str, list[str]] | None = None,
-                        options: dict | None = None, progress=None, video: int = 0) -> DownstreamEval:
+                        options: dict | None = None, progress=None, video: int = 0, gate_episode: int = 0) -> DownstreamEval:
     """Run ``episodes`` episodes of ``env`` (the skill's task env) with the deterministic ``policy`` (see the module doc):
     a :class:`LanguageGuidedPolicy` (its gate weights recorded) or any module whose ``act(obs)[0]`` are PD targets.
 
     ``options`` (the task's reset options, e.g. strike's ``target_pos``) set every episode's start; by default the task draws them.
     ``labels``: {part: its prompts} for the gate rows. Results are in episode order. ``video``: record episodes
-    ``0 .. video - 1`` (:class:`EpisodeRecorder`, in ``DownstreamEval.recorded``) for :func:`render_episode_video`."""
+    ``0 .. video - 1`` (:class:`EpisodeRecorder`, in ``DownstreamEval.recorded``) for :func:`render_episode_video`.
+    ``gate_episode``: the episode whose gate weights are recorded (``gates["episode"]``)."""
     if episodes < 1:
         raise ValueError("episodes must be at least 1")
+    if not 0 <= gate_episode < episodes:
+        raise ValueError(f"gate_episode must be an episode run here (0 .. {episodes - 1}), got {gate_episode}")
     begin, rule, task, n = time.perf_counter(), RULES[skill], env.task, env.num_envs
     quota = torch.tensor([len(range(i, episodes, n)) for i in range(n)])
     done_count = torch.zeros(n, dtype=torch.long)
@@ -383,6 +386,7 @@ def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str
     gated = hasattr(policy, "latents") and getattr(getattr(policy, "mixture", None), "use_prior", True)
     parts = list(policy.part_names) if gated else []
     weights: dict[str, list[list[float]]] = {p: [] for p in parts}
+    gate_slot, gate_round = gate_episode % n, gate_episode // n  # episode i runs in slot i % n, as its (i // n)-th there
     results: list[EpisodeResult] = []
     try:
         with evaluating(policy, env), recorder or nullcontext():
@@ -397,9 +401,9 @@ def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str
                     action = policy.decode(obs, z)
                 else:
                     action, alpha = policy.act(obs)[0], {}
-                if done_count[0] == 0:
+                if done_count[gate_slot] == gate_round:
                     for p in parts:
-                        weights[p].append([round(float(a), 5) for a in alpha[p][0]])
+                        weights[p].append([round(float(a), 5) for a in alpha[p][gate_slot]])
                 obs, r, terminated, truncated, info = env.step(action)
                 reward += r.double()
                 length += 1
@@ -438,7 +442,7 @@ def evaluate_downstream(policy, env, skill: str, episodes: int, labels: dict[str
         task.evaluate = original
     labels = labels or {}
     gates = {"parts": parts, "prompts": {p: labels.get(p) or [f"prompt {m}" for m in range(policy.prior.num_branches)] for p in parts},
-             "dt": env.dt, "weights": weights}
+             "dt": env.dt, "episode": gate_episode, "weights": weights}
     results.sort(key=lambda e: e.index)
     return DownstreamEval(skill, rule.text, results, env.dt, round(time.perf_counter() - begin, 2), gates,
                           {"num_envs": n, "max_episode_seconds": env.cfg.max_episode_seconds}, recorder, rule.close_mean_distance,

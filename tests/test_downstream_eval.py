@@ -94,6 +94,20 @@ def test_the_command_reports_on_an_untrained_strike_checkpoint_and_draws_the_gat
         assert pixel == D.colour(gates["weights"][p][t][m])
 
 
+def test_the_gates_of_a_chosen_episode_are_kept(skills, tmp_path):
+    from hetskills_runtime.cli import app
+
+    out = tmp_path / "strike.json"
+    args = ["eval", "task", "strike", "--episodes", "3", "--num-envs", "2", "--max-seconds", "0.4", "--skills", str(skills)]
+    res = CliRunner().invoke(app, [*args, "--json", str(out), "--gates-episode", "2"])
+    assert res.exit_code == 0, res.output
+    report = json.loads(out.read_text())
+    assert report["gates"]["episode"] == 2  # the second episode of slot 0
+    assert len(report["gates"]["weights"]["arm"]) == report["episode_results"][2]["length"]
+    res = CliRunner().invoke(app, [*args, "--gates-episode", "3"])
+    assert res.exit_code != 0 and "--gates-episode must be below --episodes (3), got 3" in res.output
+
+
 def test_the_command_renders_the_first_episodes_as_a_grid_video(skills, tmp_path):
     import imageio.v2 as imageio
 

@@ -34,7 +34,8 @@ def eval_task(
                                                 help="episode time limit (default: the training config's)"),
     skills: Optional[Path] = typer.Option(None, "--skills", help="skill folder with shared_decoder + the skill (default: the registry's)"),
     json_out: Optional[Path] = typer.Option(None, "--json", help="write the report, every episode and the gate weights as JSON here"),
-    gates_out: Optional[Path] = typer.Option(None, "--gates", help="draw episode 0's gate weights as a heatmap PNG here"),
+    gates_out: Optional[Path] = typer.Option(None, "--gates", help="draw one episode's gate weights as a heatmap PNG here"),
+    gates_episode: int = typer.Option(0, "--gates-episode", min=0, help="the episode whose gate weights are kept and drawn"),
     video: Optional[Path] = typer.Option(None, "--video", help="render the first --video-episodes episodes as a grid MP4 here"),
     video_episodes: int = typer.Option(4, "--video-episodes", min=1, help="episodes in the --video grid (the first ones)"),
     moving_starts: float = typer.Option(0.0, "--moving-starts", min=0.0, max=1.0,
@@ -42,7 +43,7 @@ def eval_task(
 ) -> None:
     """Run the skill's training task with the deterministic policy (the mean latent): success rate by the task's rule,
     mean episode reward and length, why episodes ended (fall, lost, timeout, ...), the naturalness statistics (mean joint
-    power, mean jerk), wall time; episode 0's gate weights (none for a no-prior ablation);
+    power, mean jerk), wall time; one episode's gate weights (--gates-episode, default 0; none for a no-prior ablation);
     with --video the first episodes as a grid MP4 (one labelled tile each, failures red, the task's objects drawn)."""
     import json
 
@@ -66,7 +67,10 @@ def eval_task(
     torch.manual_seed(seed)
     labels = evaluation.prompt_labels(list(policy.part_names), manifest)
     console.print(f"{skill}: {episodes} episodes, {env.num_envs} in parallel, deterministic policy", highlight=False)
-    result = evaluation.evaluate_downstream(policy, env, skill, episodes, labels, video=video_episodes if video is not None else 0)
+    if gates_episode >= episodes:
+        fail(f"--gates-episode must be below --episodes ({episodes}), got {gates_episode}")
+    result = evaluation.evaluate_downstream(policy, env, skill, episodes, labels, video=video_episodes if video is not None else 0,
+                                            gate_episode=gates_episode)
     result.extra["seed"] = seed
     if moving_starts:
         result.extra["moving_starts"] = moving_starts
@@ -79,7 +83,9 @@ def eval_task(
     if gates_out is not None and not result.gates.get("parts"):
         console.print(f"no gate weights to draw (the skill has no prior mixture: {manifest.get('ablation', 'no gates')})", highlight=False)
     elif gates_out is not None:
-        size = evaluation.draw_gate_heatmap(result.gates, gates_out, f"{skill}: gate weights per part and prompt, episode 0")
+        shown = result.episodes[gates_episode]
+        size = evaluation.draw_gate_heatmap(result.gates, gates_out, f"{skill}: gate weights per part and prompt, episode "
+                                            f"{gates_episode} ({shown.reason})")
         console.print(f"wrote {gates_out} ({size[0]} x {size[1]})", highlight=False)
     if video is not None:
         shown = evaluation.render_episode_video(result, video)
