@@ -15,6 +15,7 @@ units:
     initialization:
       spawn: {position: [0.0, 0.0], heading: 0.0}
     condition: {target: target, style: push}
+    on_failure: {retry: 2}
     terminate:
       kind: any
       of:

@@ -132,11 +132,19 @@ def test_a_retry_of_a_from_previous_unit_starts_where_its_first_attempt_did(setu
     ex._run_unit(1, unit, ids, keep_start=True)
     start = ex._start_state
     moved = ex.sim.readout().body_pos[:, 0].clone()
+    kept_hinges = start[0].hinge_pos.clone()
     ex._initialize(unit, ids, (start[0], start[1]))
     back = ex.sim.readout()
     assert torch.allclose(back.body_pos[:, 0], start[0].root_pos, atol=1e-5)
-    assert torch.allclose(back.hinge_pos, start[0].hinge_pos, atol=1e-5)
     assert not torch.allclose(moved, start[0].root_pos, atol=1e-5)  # the unit had moved the character meanwhile
+    # Fresh joint noise on the start's angles (a deterministic skill would repeat its failure), the start itself kept.
+    from hetskills_runtime.program.executor import RETRY_JOINT_NOISE
+
+    offset = back.hinge_pos - kept_hinges
+    assert torch.equal(start[0].hinge_pos, kept_hinges)
+    assert 0.5 * RETRY_JOINT_NOISE < float(offset.std()) < 1.5 * RETRY_JOINT_NOISE and float(offset.abs().max()) < 6 * RETRY_JOINT_NOISE
+    ex._initialize(unit, ids, (start[0], start[1]))
+    assert not torch.allclose(ex.sim.readout().hinge_pos, back.hinge_pos, atol=1e-4)  # each retry its own draw
 
 
 def test_layout_jitter_is_per_episode_seeded_and_read_live(setup):

@@ -14,8 +14,9 @@ criterion, reported apart since the character may still stand), a simulation fau
 aborts that episode (its later units are "not run"), skips to the next unit, or retries the unit
 (``{retry: n}``: up to n more attempts of the episodes that failed, each from the unit's
 initialization: a spawn unit respawns, a ``from_previous`` unit is put back to the state it
-started in, humanoid and free objects; once the retries are spent the episode goes on with the
-next unit, as with skip). :attr:`UnitOutcome.attempt_log` keeps every attempt and
+started in, humanoid and free objects, each retry with fresh joint noise of ``RETRY_JOINT_NOISE``
+rad on the start's hinge angles, since a deterministic skill from the same state repeats the same
+failure; once the retries are spent the episode goes on with the next unit, as with skip). :attr:`UnitOutcome.attempt_log` keeps every attempt and
 :attr:`UnitOutcome.policy` what the failure policy did.
 
 Judging: a skill that overrides :meth:`~hetskills_runtime.skills.Skill.judge` (text-to-motion: how well
@@ -50,7 +51,7 @@ from __future__ import annotations
 import math
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import torch
 from torch import Tensor
@@ -69,6 +70,7 @@ from .models import Retry
 from .predicates import StepContext, TerminateEvaluator
 
 FALL_HEIGHT = 0.3  # m, pelvis height
+RETRY_JOINT_NOISE = 0.02  # rad, on the start's hinge angles at each retry (the spawn's own joint noise)
 
 
 @dataclass
@@ -121,6 +123,7 @@ class ProgramExecutor:
         self.jitter = float(jitter)
         self.jitter_yaw = float(jitter_yaw) if jitter > 0 else 0.0
         self._memory_generator = torch.Generator().manual_seed(seed * 7919 + 11)
+        self._retry_generator = torch.Generator().manual_seed(seed * 6007 + 5)
         self._draw_layout()
 
     # -- layout jitter ------------------------------------------------------------------
@@ -206,15 +209,20 @@ class ProgramExecutor:
                 current = self.sim.readout() if start is None else None
                 state.object_pos = current.object_pos[env_ids] if start is None else start[0].object_pos
                 state.object_rot = current.object_rot[env_ids] if start is None else start[0].object_rot
+            if start is not None:
+                state.hinge_pos = state.hinge_pos + self._retry_noise(len(env_ids))
             self.sim.reset(env_ids, state)
             self.prev_action[env_ids] = state.hinge_pos
         elif start is not None:  # a retry of a from_previous unit: back to where its first attempt started
-            self.sim.reset(env_ids, start[0])
+            self.sim.reset(env_ids, replace(start[0], hinge_pos=start[0].hinge_pos + self._retry_noise(len(env_ids))))
             self.prev_action[env_ids] = start[1]
         elif init.resolved_memory == "reset":  # from the previous state, with a fresh history: the current angles
             self.prev_action[env_ids] = self.sim.readout().hinge_pos[env_ids]
         if init.resolved_memory == "random":
             self.prev_action[env_ids] += 0.1 * torch.randn(len(env_ids), NUM_DOFS, generator=self._memory_generator)
+
+    def _retry_noise(self, count: int) -> Tensor:
+        return RETRY_JOINT_NOISE * torch.randn(count, NUM_DOFS, generator=self._retry_generator)
 
     def _snapshot(self, env_ids: Tensor) -> tuple[HumanoidState, Tensor]:
         """The state of ``env_ids`` now (humanoid and free objects) and their previous action, for a retry."""
