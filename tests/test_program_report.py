@@ -147,6 +147,20 @@ def test_a_retry_of_a_from_previous_unit_starts_where_its_first_attempt_did(setu
     assert not torch.allclose(ex.sim.readout().hinge_pos, back.hinge_pos, atol=1e-4)  # each retry its own draw
 
 
+def test_an_episode_outside_the_attempt_waits_paused(setup):
+    plan = plan_of(setup, "two")
+    ex = ProgramExecutor(plan, episodes=2, seed=3, max_unit_seconds=1.0, end_on_fall=False)
+    ex._run_unit(0, plan.program.units[0], torch.arange(2))  # both episodes, then episode 1 alone goes on (as a retry's attempt)
+    before = ex.sim.readout()
+    pose, joints, target = before.body_pos[0].clone(), before.hinge_pos[0].clone(), ex.prev_action[0].clone()
+    other = before.body_pos[1].clone()
+    ex._run_unit(1, plan.program.units[1], torch.tensor([1]))
+    after = ex.sim.readout()
+    assert torch.allclose(after.body_pos[0], pose, atol=1e-6) and torch.allclose(after.hinge_pos[0], joints, atol=1e-6)
+    assert torch.equal(ex.prev_action[0], target)  # its history too: the next unit starts where its own ended
+    assert not torch.allclose(after.body_pos[1], other, atol=1e-4)  # the one in the attempt moved
+
+
 def test_layout_jitter_is_per_episode_seeded_and_read_live(setup):
     from skill_library.strike.skill import StrikeSkill
 

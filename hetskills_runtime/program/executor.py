@@ -6,8 +6,9 @@ written, episode e > 0 with hinge angles perturbed by seed + e). One loop runs e
 ``skill.begin`` resolves its condition; every control step ``skill.goal`` gives the encoder's
 named inputs -> the unit's encoder -> latents -> shared decoder -> PD targets -> simulation ->
 ``skill.status`` -> recorder -> terminate predicates. The simulation is configured as the
-shared decoder's manifest says it was trained. An environment whose unit ended keeps
-following the last frame of its condition until every environment is done with the unit.
+shared decoder's manifest says it was trained. An environment whose unit ended waits, paused
+(its state put back after every step), until every environment is done with the unit; so do the
+environments outside a retry's attempt.
 A unit fails on a fall (the pelvis below 0.3 m), on losing its condition (the skill's
 ``status``; tracking: mean body error against the reference above 0.5 m, the paper's failure
 criterion, reported apart since the character may still stand), a simulation fault, or a timeout predicate; ``on_failure`` then
@@ -326,6 +327,12 @@ class ProgramExecutor:
         if self.recorder is not None:
             self.recorder.unit_event(index, unit.name or unit.skill, unit.skill, "start", time_s=self.time)
         steps = int(math.ceil(self.max_unit_seconds / self.dt))
+        # Episodes outside this attempt, and those whose unit has ended, wait paused: their state is put back after
+        # every step, so that no episode's outcome depends on how long the others take (a character left holding
+        # its last targets through the others' retries falls).
+        hold = self._snapshot(torch.arange(self.episodes))[0]
+        paused = torch.ones(self.episodes, dtype=torch.bool)
+        paused[env_ids] = False
         rows = _Rows(readout, pick)  # the rows of the latest readout: the next goal's state and this step's status
         lengths = torch.zeros(n, dtype=torch.long)  # control steps each episode's unit ran
         ran = 0
@@ -340,11 +347,13 @@ class ProgramExecutor:
             else:  # the other environments hold their previous targets
                 targets = self.prev_action.clone()
                 targets[env_ids] = action
+            waiting = paused.nonzero().flatten() if bool(paused.any()) else None
+            if waiting is not None:
+                targets = torch.where(paused[:, None], self.prev_action, targets)
             readout = self.sim.step(targets)
-            if every:
-                self.prev_action.copy_(action)
-            else:
-                self.prev_action[env_ids] = action
+            if waiting is not None:
+                readout = self.sim.reset(waiting, hold.select(waiting))
+            self.prev_action.copy_(targets)
             elapsed += self.dt
             self.time += self.dt
             rows = _Rows(readout, pick)
@@ -371,6 +380,10 @@ class ProgramExecutor:
                 else:
                     ended_by[k], success[k] = reasons[k], not bool(failed_pred[k])
                 ended[k], seconds[k], lengths[k] = True, elapsed, ran
+            if any_newly:
+                stopped = env_ids[newly]
+                hold.assign(stopped, self._snapshot(stopped)[0])
+                paused[stopped] = True
             if self.progress is not None:
                 self.progress(index, status.progress)
             if any_newly and bool(ended.all()):  # ended changes only when some unit ends
