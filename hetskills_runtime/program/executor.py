@@ -344,11 +344,11 @@ class ProgramExecutor:
             action = self.plan.decoder(inputs["proprioception"], latents)
             if every:
                 targets = action
-            else:  # the other environments hold their previous targets
+            else:
                 targets = self.prev_action.clone()
                 targets[env_ids] = action
             waiting = paused.nonzero().flatten() if bool(paused.any()) else None
-            if waiting is not None:
+            if waiting is not None:  # the paused keep their previous targets (their history for the next unit)
                 targets = torch.where(paused[:, None], self.prev_action, targets)
             readout = self.sim.step(targets)
             if waiting is not None:

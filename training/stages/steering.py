@@ -95,12 +95,11 @@ def rule_rollout(stage, rule, env_steps: int, steer_with_gates: bool = False) ->
                        torch.stack(critic_inputs), torch.stack(rewards), torch.stack(dones), finals, flat(obs))
 
 
-def fit_gates(stage, data: RuleRollout, cfg: GateWarmStart, log=None) -> None:
-    """Cross-entropy of every part's gate on the rule's choices."""
+def fit_gates(stage, gate_inputs: dict[str, Tensor], labels: Tensor, cfg: GateWarmStart, log=None) -> None:
+    """Cross-entropy of every part's gate on the rule's choices ``labels`` at the states ``gate_inputs``."""
     mixture, generator = stage.policy.mixture, stage.generator
     gates = [p for net in mixture.gates.values() for p in net.parameters()]
     opt = torch.optim.Adam(gates, lr=cfg.learning_rate)
-    labels = data.choices
     batch, total = 512, len(labels)
     counts = torch.bincount(labels, minlength=mixture.num_branches).float()
     for epoch in range(cfg.epochs):
@@ -108,7 +107,7 @@ def fit_gates(stage, data: RuleRollout, cfg: GateWarmStart, log=None) -> None:
         hits = torch.zeros(mixture.num_branches)  # per prompt the rule chose: samples where a part's gate agreed
         for k in range(0, total, batch):
             idx = order[k : k + batch]
-            weights = mixture.weights({key: v[idx] for key, v in data.gate_inputs.items()})
+            weights = mixture.weights({key: v[idx] for key, v in gate_inputs.items()})
             loss = sum(nn.functional.nll_loss(torch.log(w.clamp_min(1e-8)), labels[idx]) for w in weights.values()) / len(weights)
             opt.zero_grad()
             loss.backward()
@@ -154,8 +153,9 @@ def warm_start_gates(stage, cfg: GateWarmStart, log=None) -> int:
     if not stage.policy.mixture.use_prior:
         raise ValueError("steering warm start: the no-prior ablation has no gates")
     data = rule_rollout(stage, cfg, cfg.env_steps)
-    fit_gates(stage, data, cfg, log)
-    samples, gate_inputs, choices = len(data.choices), data.gate_inputs, data.choices
+    gate_inputs, choices = data.gate_inputs, data.choices
+    fit_gates(stage, gate_inputs, choices, cfg, log)
+    samples = len(choices)
     for round_ in range(cfg.dagger_rounds):
         data = rule_rollout(stage, cfg, cfg.env_steps, steer_with_gates=True)
         samples += len(data.choices)
@@ -163,7 +163,7 @@ def warm_start_gates(stage, cfg: GateWarmStart, log=None) -> int:
         choices = torch.cat([choices, data.choices])
         if log:
             log({"dagger_round": round_ + 1, "gates_as_rule": round(float((data.choices == gate_choices(stage, data)).float().mean()), 4)})
-        fit_gates(stage, RuleRollout(gate_inputs, choices, *(None,) * 5), cfg, log)
+        fit_gates(stage, gate_inputs, choices, cfg, log)
     if cfg.critic_rounds > 0:  # on the last rollout: the gates PPO starts from, after any DAgger round
         fit_critic(stage, data, cfg, log)
     return samples
