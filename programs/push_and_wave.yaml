@@ -2,8 +2,8 @@
 # pushes it over with both hands, comes to a stop, then waves both hands. The strike unit is the stage-4 skill
 # trained in the push style (a gate over the frozen text-to-motion prior's walking and pushing prompts and a
 # residual: docs/downstream.md); a first touch of the target with anything but the hands is a foul and fails the
-# unit. Then 1.5 s of "a person stands still" and the wave, both text-to-motion units; one frozen decoder under all
-# three. Measured: docs/programs.md.
+# unit. Then 1.5 s of tracking a clip of a person standing still, and the wave, a text-to-motion unit; one frozen
+# decoder under all three. Measured: docs/programs.md.
 name: push_and_wave
 description: A humanoid walks up to a target, pushes it over with both hands, comes to a stop, then waves both hands.
 scene:
@@ -21,11 +21,12 @@ units:
       of:
         - {kind: knocked_down, object: target, angle: 78, frames: 15}
         - {kind: timeout, seconds: 12}
-  - name: come_to_a_stop
-    skill: text_to_motion
-    initialization: {from_previous: true, memory: keep}
-    condition: {prompt: a person stands still}
-    terminate: {kind: duration, seconds: 1.5}
+  - name: come_to_a_stop  # a settling unit: the tracker follows a clip of a person standing still, blended in from
+    # the character's own pose and momentum over 1 s, the clip moved along with the character (reanchor) so that the
+    # momentum does not count as losing it; the wave then starts from a standing pose (docs/programs.md)
+    skill: tracking
+    initialization: {from_previous: true}
+    condition: {clip: samp_reach_s2_bathroom1_lights_1_bathroom1_4_s003, start: 0.0, end: 1.5, blend_in: 1.0, reanchor: 0.25}
   - name: wave
     skill: text_to_motion
     initialization: {from_previous: true, memory: keep}

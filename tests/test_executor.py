@@ -1,6 +1,7 @@
 """Compiling and executing programs (tracking units) with freshly initialised skills."""
 
 import pytest
+import torch
 from program_fixtures import export_untrained_tracking, write_standing_library
 
 from hetskills_runtime.program.compile import CompileError, compile_program, runnable_problems
@@ -129,6 +130,29 @@ def test_losing_the_reference_is_told_apart_from_a_fall(setup, tmp_path):
     out = ProgramExecutor(plan, episodes=1, max_unit_seconds=1.0).run()
     assert out[0].ended_by == "off reference (mean body error > 0.5 m)" and not out[0].success
     assert out[0].seconds == pytest.approx(1 / 30, abs=1e-4)  # the spawn is 2.2 m from the clip: the first step
+
+
+def test_reanchor_moves_the_clip_to_a_character_that_drifted_from_it(setup, tmp_path):
+    from hetskills_runtime.skills import UnitContext, get
+
+    root, skills = setup
+    anchored = PROGRAM.replace("condition: {clip: still}", "condition: {clip: still, align: world, reanchor: 0.25}")
+    (tmp_path / "anchored.yaml").write_text(anchored)
+    plan = compile_program(load_program(tmp_path / "anchored.yaml"), skills_root=skills, library_dir=root / "lib")
+    out = ProgramExecutor(plan, episodes=1, max_unit_seconds=1.0).run()
+    assert out[0].ended_by != "off reference (mean body error > 0.5 m)"  # the same spawn 2.2 m from the clip loses it at once without
+
+    ex = ProgramExecutor(plan, episodes=2, max_unit_seconds=0.1)
+    tracking, state = get("tracking"), ex.sim.readout()
+    context = UnitContext(state, ex.library, plan.program.scene, False, 0.0, ex.dt)
+    schedule = tracking.begin(plan.program.units[0], context)
+    clip_xy = schedule.reference(0.0, 1).root_pos[:, :2]
+    root_xy = clip_xy + torch.tensor([[1.0, -0.5], [0.1, 0.0]])  # episode 0 1.1 m from its clip, episode 1 within 0.25 m
+    moved = schedule.reanchor_to(root_xy, 0.0)
+    assert moved.tolist() == [True, False]
+    after = schedule.reference(0.0, 1).root_pos[:, :2]
+    assert torch.allclose(after[0], root_xy[0], atol=1e-5)  # episode 0's clip now starts under its character
+    assert (after[1] - root_xy[1]).norm() == pytest.approx(0.1, abs=1e-5)  # episode 1's stays where align put it
 
 
 def test_spawn_near_an_object_stands_beyond_its_footprint_facing_it():

@@ -83,12 +83,12 @@ BROKEN = {
                        "two_boxes.yaml:16:15 units[2].condition.object: 'box3' is not an object of the scene (box1, box2, desk)"),
     "unknown_key.yaml": (UNKNOWN_KEY,
                          "unknown_key.yaml:4:44 units[0].condition.sped: unknown key; did you mean 'speed'? "
-                         "expected one of: clip, file, start, end, speed, align, blend_in"),
+                         "expected one of: clip, file, start, end, speed, align, blend_in, reanchor"),
     "bad_type.yaml": (BAD_TYPE, "bad_type.yaml:5:42 units[0].terminate.seconds: expected a number, got 'five'"),
     "too_fast.yaml": (TOO_FAST, "too_fast.yaml:6:18 units[0].condition.max_speed: expected a number <= 5, got 6.0"),
     "missing_condition.yaml": (MISSING_CONDITION,
                                "missing_condition.yaml:5:5 units[1].condition: missing; expected a mapping with keys "
-                               "clip, file, start, end, speed, align, blend_in"),
+                               "clip, file, start, end, speed, align, blend_in, reanchor"),
 }
 
 

@@ -76,6 +76,13 @@ class TrackingCondition(_Playback):
         description="Seconds over which the reference goes from the character's own pose and momentum into the clip, "
         "for a unit that starts from the previous unit's state (0: the clip from its first frame).",
     )
+    reanchor: Optional[Annotated[float, Field(gt=0, le=0.5, allow_inf_nan=False)]] = Field(
+        None,
+        description="When the reference's root is more than this many metres (horizontally) from the character's, "
+        "the rest of the clip is moved by that gap, so that only the pose is tracked, not the place: for a unit such as "
+        "coming to a stop after a walk, where the character's momentum carries it past a clip that stands still. "
+        "Default: off (the clip stays where `align` put it, and a character 0.5 m from it has lost it).",
+    )
 
 
 class VRTrackingCondition(_Playback):

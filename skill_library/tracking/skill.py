@@ -41,6 +41,7 @@ class ClipSchedule:
     future_frames: int
     dt: float
     transition: Transition | None = None
+    reanchor: float | None = None  # m, see TrackingCondition.reanchor
     aimed_at: MotionState | None = field(default=None, repr=False)  # the reference of the step goal() prepared
     aimed_clip_time: float = 0.0
 
@@ -72,6 +73,23 @@ class ClipSchedule:
             return MotionState(**{f.name: torch.cat([getattr(r, f.name) for r in refs]) for f in fields(MotionState)})
         begin, end = self._aligned_rows(t, 1, self.future_frames)
         return _rows(self._window, begin, end)
+
+    def reanchor_to(self, root_xy: Tensor, t: float) -> Tensor:
+        """Moves the rest of the clip, for the episodes whose reference root is more than ``reanchor`` m (horizontally)
+        from their character's ``root_xy`` (n, 2) at unit time ``t``, by that gap (the blend-in's held root with it, so
+        the blended reference moves by the whole gap); returns which episodes moved. The reference now is the one the
+        last step aimed at (the next step's before the first)."""
+        now = self.aimed_at.root_pos if self.aimed_at is not None else self.reference(t, 1).root_pos
+        gap = root_xy - now[:, :2]
+        moved = gap.norm(dim=-1) > self.reanchor
+        if moved.any():
+            gap = gap * moved[:, None]
+            self.shift = self.shift + gap
+            if self.transition is not None:
+                self.transition.start_root = self.transition.start_root.clone()
+                self.transition.start_root[:, :2] += gap
+            self._window = None  # the prepared references are at the old place
+        return moved
 
     def _aligned_rows(self, t: float, first: int, count: int) -> tuple[int, int]:
         """The rows of the prepared references that hold the aligned references ``first .. first + count - 1``
@@ -143,13 +161,15 @@ class TrackingSkill(Skill):
         else:
             yaw, shift = torch.zeros(n), torch.zeros(n, 2)
         frames = context.encoder.config.future_frames if context.encoder is not None else FUTURE_FRAMES
-        schedule = ClipSchedule(library, clip, start, end, cond.speed, yaw, shift, frames, context.dt)
+        schedule = ClipSchedule(library, clip, start, end, cond.speed, yaw, shift, frames, context.dt, reanchor=cond.reanchor)
         if cond.blend_in > 0.0 and context.starts_from_previous and context.program_time > 0.0:
             clip_start = align_reference(first, yaw, shift)
             schedule.transition = Transition.from_character(state.body_pos, state.body_rot, state.body_vel, clip_start, cond.blend_in)
         return schedule
 
     def goal(self, state, condition: ClipSchedule, t: float) -> dict[str, Tensor]:
+        if condition.reanchor is not None:
+            condition.reanchor_to(state.body_pos[:, 0, :2], t)
         refs = condition.stacked_references(t)
         condition.aimed_at = _rows(refs, 0, state.body_pos.shape[0])
         condition.aimed_clip_time = condition.start + t * condition.speed + condition.dt * condition.speed
