@@ -2,8 +2,8 @@
 # pushes it over with both hands, comes to a stop, then waves both hands. The strike unit is the stage-4 skill
 # trained in the push style (a gate over the frozen text-to-motion prior's walking and pushing prompts and a
 # residual: docs/downstream.md); a first touch of the target with anything but the hands is a foul and fails the
-# unit. Then 1.5 s of tracking a clip of a person standing still, and the wave, a text-to-motion unit; one frozen
-# decoder under all three. Measured: docs/programs.md.
+# unit. Then 1 s of tracking a slow walk backwards (off the fallen target), 1.5 s of tracking a clip of a person
+# standing still, and the wave, a text-to-motion unit; one frozen decoder under all four. Measured: docs/programs.md.
 name: push_and_wave
 description: A humanoid walks up to a target, pushes it over with both hands, comes to a stop, then waves both hands.
 scene:
@@ -21,6 +21,10 @@ units:
       of:
         - {kind: knocked_down, object: target, angle: 78, frames: 15}
         - {kind: timeout, seconds: 12}
+  - name: step_back  # the pushed target lies at the feet: most stops lost after a push stood on it or tripped over it
+    skill: tracking
+    initialization: {from_previous: true}
+    condition: {clip: bn1_walk-back_old_001, start: 0.0, end: 1.0, blend_in: 0.5, reanchor: 0.25}
   - name: come_to_a_stop  # a settling unit: the tracker follows a clip of a person standing still, blended in from
     # the character's own pose and momentum over 1 s, the clip moved along with the character (reanchor) so that the
     # momentum does not count as losing it; the wave then starts from a standing pose (docs/programs.md)
