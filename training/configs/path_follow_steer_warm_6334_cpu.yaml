@@ -47,6 +47,6 @@ model:
   critic_hidden: [512, 256]
 exploration: {log_std_start: -2.5, log_std_end: -3.0, anneal_start: 500, anneal_end: 1000, bound: 0.1, lambda_bound: 10.0, lambda_smooth: 0.1}
 algorithm: {steps_per_env: 32, epochs: 4, minibatches: 4, policy_lr: 2.0e-5, critic_lr: 1.0e-4, action_log_std: -2.5}
-runner: {iterations: 4000, checkpoint_minutes: 5, update_threads: 1, out: runs/path_follow_steer_warm_6334,
+runner: {iterations: 6000, checkpoint_minutes: 5, update_threads: 1, out: runs/path_follow_steer_warm_6334,
          resume_from: training/checkpoints/path_follow_steer_warm_6334_cpu.pt}
 steering: {env_steps: 300, epochs: 30, learning_rate: 1.0e-3, straight: 0, left: 1, right: 2, threshold_deg: 20.0, lookahead: 1}
