@@ -49,8 +49,8 @@ class VRTrackingSkill(Skill):
         if context.library is None or cond.clip not in context.library.ids:
             raise ValueError(f"vr_tracking: clip {cond.clip!r} is not in the program's motion library "
                              "(the compiler loads the clips that tracking units and spawn poses name)")
-        # The tracking skill's schedule, one future frame (the encoder config says so), no blend-in.
-        playback = SimpleNamespace(**dict(cond), blend_in=0.0)
+        # The tracking skill's schedule, one future frame (the encoder config says so), no blend-in, no re-anchoring.
+        playback = SimpleNamespace(**dict(cond), blend_in=0.0, reanchor=None)
         return _TRACKING.begin(SimpleNamespace(condition=playback), context)
 
     def goal(self, state, condition: ClipSchedule | FileSchedule, t: float) -> dict[str, Tensor]:
