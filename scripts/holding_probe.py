@@ -67,7 +67,7 @@ def main() -> None:
             box_pos, box_rot = task.box_pose(env.readout)
             corner = C.lowest_corner(box_pos, box_rot, task.box_size)[holding]
             force = env.readout.hand_force.min(-1).values[holding]
-            print(f"{step / 30:5.2f} s: holding {int(holding.sum())}/{n}"
+            print(f"{step * env.dt:5.2f} s: holding {int(holding.sum())}/{n}"
                   + (f", lowest corner {float(corner.mean()):.2f} m, weaker hand {float(force.mean()):.0f} N" if holding.any() else ""))
     print("ended:", ", ".join(f"{k} {v}" for k, v in ended.items()))
 

@@ -85,8 +85,7 @@ class ClipSchedule:
         if moved.any():
             gap = gap * moved[:, None]
             self.shift = self.shift + gap
-            if self.transition is not None:
-                self.transition.start_root = self.transition.start_root.clone()
+            if self.transition is not None:  # its start_root is its own copy (Transition.from_character)
                 self.transition.start_root[:, :2] += gap
             self._window = None  # the prepared references are at the old place
         return moved
