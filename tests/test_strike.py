@@ -283,3 +283,43 @@ def test_the_style_sets_the_striking_parts():
 
     assert load_strike_config("training/configs/strike_kick_cpu.yaml").task.striking_parts == ["left_leg", "right_leg"]
     assert load_strike_config("training/configs/strike_push_cpu.yaml").task.striking_parts == ["left_hand", "right_hand"]
+
+
+def test_the_approach_path_runs_straight_to_short_of_the_target_and_turns_toward_one_behind():
+    from skill_library.strike.approach import ApproachConfig, approach_path
+
+    cfg = ApproachConfig(lead=0.3, speed=1.2, stop_gap=0.6, max_bearing_deg=90.0)
+    targets = torch.tensor([[3.0, 0.0], [0.5, 0.0], [-2.0, 1e-4], [0.0, -3.0]])
+    path = approach_path(targets, cfg, future_points=5, preview_seconds=0.5).reshape(4, 5, 2)
+    torch.testing.assert_close(path[0], torch.tensor([[0.3, 0.0], [0.9, 0.0], [1.5, 0.0], [2.1, 0.0], [2.4, 0.0]]))
+    torch.testing.assert_close(path[1], torch.zeros(5, 2))  # already within the stop gap: stand
+    # Behind, a hair to the left: along the line 90 degrees left, 2 m - 0.6 m long.
+    torch.testing.assert_close(path[2], torch.tensor([[0.0, 0.3], [0.0, 0.9], [0.0, 1.4], [0.0, 1.4], [0.0, 1.4]]), atol=1e-5, rtol=0)
+    torch.testing.assert_close(path[3], torch.tensor([[0.0, -0.3], [0.0, -0.9], [0.0, -1.5], [0.0, -2.1], [0.0, -2.4]]), atol=1e-5, rtol=0)
+
+
+def test_the_path_follow_approach_walks_with_the_walker_and_strikes_with_the_strike_prompt(trained):
+    from skill_library.language_prior import LanguageGuidedPolicy, LanguagePrior, PriorMixture
+    from skill_library.strike.approach import ApproachConfig, PathFollowApproach, approach_path
+
+    striker = trained.stage.policy.eval()
+    parts, latent = list(striker.part_names), striker.latent_dim
+    prompts = fake_encode(["w0", "w1", "w2", "w3"])[None].expand(len(parts), -1, -1).contiguous()
+    walker = LanguageGuidedPolicy(LanguagePrior(tiny_prior(), prompts), PriorMixture(parts, 4, 10, latent), striker.decoder).eval()
+    cfg = ApproachConfig(strike=2)
+    approach = PathFollowApproach(walker, striker, cfg)
+    n = 3
+    xy = torch.tensor([[4.0, 1.0], [0.6, 0.1], [0.5, 0.5]])  # far; close and facing it; close but 45 degrees aside
+    torch.manual_seed(1)
+    obs = {"proprioception": torch.randn(n, PROPRIO_DIM), "history": torch.randn(n, NUM_DOFS),
+           "memory": torch.randn(n, 3 * PROPRIO_DIM), "task": torch.cat([xy, torch.zeros(n, 1), Z.expand(n, 3)], -1)}
+    z, striking = approach.choose(obs)
+    assert striking.tolist() == [False, True, False] and z.shape == (n, len(parts) * latent)
+    walk, _ = walker.latents({**obs, "task": approach_path(xy, cfg, 5, 0.5)})
+    torch.testing.assert_close(z[[0, 2]], walk[[0, 2]])
+    strike = striker.prior(obs)
+    torch.testing.assert_close(z[1], torch.cat([strike[p][1, 2] for p in parts]))
+    targets, _ = approach.act(obs)
+    assert targets.shape == (n, NUM_DOFS)
+    with pytest.raises(ValueError, match="strike prompt 5 is not one of the strike policy's 3 prompts"):
+        PathFollowApproach(walker, striker, ApproachConfig(strike=5))
