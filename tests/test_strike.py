@@ -323,3 +323,33 @@ def test_the_path_follow_approach_walks_with_the_walker_and_strikes_with_the_str
     assert targets.shape == (n, NUM_DOFS)
     with pytest.raises(ValueError, match="strike prompt 5 is not one of the strike policy's 3 prompts"):
         PathFollowApproach(walker, striker, ApproachConfig(strike=5))
+
+
+def test_the_mixture_distils_the_path_follow_approach_teacher(tmp_path):
+    from skill_library.language_prior import LanguageGuidedPolicy, LanguagePrior, PriorMixture
+    from skill_library.strike.approach import ApproachConfig, PathFollowApproach
+    from training.stages.steering import distil_teacher, student_error, teacher_rollout
+    from training.stages.strike import StrikeStage, load_strike_config
+
+    root = export_untrained_tracking(tmp_path / "skills", seed=0)
+    overrides = {**TINY, "skills": str(root), "runner.out": str(tmp_path / "run"), "steering.teacher": "path_follow",
+                 "steering.env_steps": 6, "steering.epochs": 40, "steering.dagger_rounds": 1, "steering.strike": 2}
+    cfg = load_strike_config("training/configs/strike_push_cpu.yaml", overrides)
+    stage = StrikeStage(cfg, prior=tiny_prior(), encode=fake_encode)
+    policy = stage.policy
+    parts = list(policy.part_names)
+    prompts = fake_encode(["w0", "w1", "w2", "w3"])[None].expand(len(parts), -1, -1).contiguous()
+    walker_mixture = PriorMixture(parts, 4, 10, policy.latent_dim, [16], residual_init_scale=1.0)
+    walker = LanguageGuidedPolicy(LanguagePrior(tiny_prior(), prompts), walker_mixture, policy.decoder).eval()
+    teacher = PathFollowApproach(walker, policy, ApproachConfig(strike=2))
+    data = teacher_rollout(stage, teacher, 6)
+    assert data.targets.shape == (6 * 2, len(parts) * policy.latent_dim) and data.candidates.shape[0] == 12
+    before = student_error(stage, data)
+    lines = []
+    samples = distil_teacher(stage, teacher, cfg.steering, log=lines.append)
+    assert samples == 2 * 6 * 2  # the teacher's rollout and one DAgger round, 6 steps of 2 envs each
+    assert any("closed_loop_teacher_mse" in line for line in lines)
+    fitted = [line["teacher_mse"] for line in lines if "teacher_mse" in line]
+    assert fitted[-1] < 0.5 * fitted[0] and student_error(stage, data) < before
+    with pytest.raises(ValueError, match="steering.teacher must be 'rule' or 'path_follow', got 'tracker'"):
+        load_strike_config("training/configs/strike_push_cpu.yaml", {"steering.teacher": "tracker"})

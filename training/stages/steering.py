@@ -28,7 +28,7 @@ from ..algorithms.storage import select
 from ..critic import flat
 
 __all__ = ["GateWarmStart", "SteeringConfig", "StrikeSteeringConfig", "RuleRollout", "rule_rollout", "fit_gates", "fit_critic",
-           "warm_start_gates", "gate_choices"]
+           "warm_start_gates", "gate_choices", "TeacherRollout", "teacher_rollout", "fit_mixture", "distil_teacher", "approach_teacher"]
 
 
 @dataclass
@@ -53,7 +53,22 @@ class SteeringConfig(GateWarmStart, SteeringRule):
 
 @dataclass
 class StrikeSteeringConfig(GateWarmStart, StrikeApproachRule):
-    """Strike's: the approach-and-strike rule's fields, then the warm start's."""
+    """Strike's: the approach-and-strike rule's fields, then the warm start's. ``teacher: path_follow`` distils
+    :class:`~skill_library.strike.approach.PathFollowApproach` instead of the rule: the path-follow skill of
+    ``teacher_skills`` (empty: the registry's root) walks up (``lead``, ``speed``, ``stop_gap``, ``max_bearing_deg``),
+    then the ``strike`` prompt within ``strike_distance`` and ``strike_bearing_deg``; the gates and the residuals
+    both regress the teacher's latents (:func:`distil_teacher`)."""
+
+    teacher: str = "rule"  # rule | path_follow
+    teacher_skills: str = ""
+    lead: float = 0.3
+    speed: float = 1.2
+    stop_gap: float = 0.6
+    max_bearing_deg: float = 90.0
+
+    def __post_init__(self) -> None:
+        if self.teacher not in ("rule", "path_follow"):
+            raise ValueError(f"steering.teacher must be 'rule' or 'path_follow', got {self.teacher!r}")
 
 
 @dataclass
@@ -149,9 +164,12 @@ def fit_critic(stage, data: RuleRollout, cfg: GateWarmStart, log=None) -> None:
 
 def warm_start_gates(stage, cfg: GateWarmStart, log=None) -> int:
     """Fits the gates of ``stage.policy`` (a LanguageGuidedPolicy) to the rule (``cfg``) on a rule-steered rollout of
-    ``cfg.env_steps`` steps, and the critic to its returns if ``cfg.critic_rounds``; returns the samples used."""
+    ``cfg.env_steps`` steps, and the critic to its returns if ``cfg.critic_rounds``; returns the samples used.
+    ``cfg.teacher == "path_follow"``: :func:`distil_teacher` instead."""
     if not stage.policy.mixture.use_prior:
         raise ValueError("steering warm start: the no-prior ablation has no gates")
+    if getattr(cfg, "teacher", "rule") != "rule":
+        return distil_teacher(stage, approach_teacher(stage, cfg), cfg, log)
     data = rule_rollout(stage, cfg, cfg.env_steps)
     gate_inputs, choices = data.gate_inputs, data.choices
     fit_gates(stage, gate_inputs, choices, cfg, log)
@@ -173,3 +191,108 @@ def warm_start_gates(stage, cfg: GateWarmStart, log=None) -> int:
 def gate_choices(stage, data: RuleRollout) -> Tensor:
     """The first part's gate argmax on the rollout's states."""
     return stage.policy.mixture.weights(data.gate_inputs)[stage.policy.part_names[0]].argmax(-1)
+
+
+# -- distilling a teacher policy (strike: walk up with the path-follow skill, then strike) ----------------------------------
+@dataclass
+class TeacherRollout:
+    mixture_inputs: dict[str, Tensor]  # (T * N, ...) the mixture's observation groups, step-major
+    candidates: Tensor  # (T * N, parts * M * latent) the student's prior candidates there
+    targets: Tensor  # (T * N, parts * latent) the teacher's latents there
+    critic_inputs: Tensor  # as RuleRollout's, for fit_critic
+    rewards: Tensor
+    dones: Tensor
+    finals: list[tuple[int, Tensor, Tensor]]
+    last: Tensor
+
+
+def approach_teacher(stage, cfg: StrikeSteeringConfig):
+    """The teacher of ``steering.teacher: path_follow``: the path-follow skill walks up, the stage's own prior strikes."""
+    from skill_library import downstream_eval
+    from skill_library.strike.approach import ApproachConfig, PathFollowApproach
+
+    walker, manifest = downstream_eval.load_downstream_policy("path_follow", cfg.teacher_skills or None)
+    if manifest.get("decoder_fingerprint") != stage.decoder_fingerprint:
+        raise ValueError(f"steering.teacher_skills: the path-follow skill was trained over decoder {manifest.get('decoder_fingerprint')}, "
+                         f"this stage runs {stage.decoder_fingerprint}")
+    task = manifest["training"]["config"]["task"]
+    approach = ApproachConfig(lead=cfg.lead, speed=cfg.speed, stop_gap=cfg.stop_gap, max_bearing_deg=cfg.max_bearing_deg,
+                              strike=cfg.strike, strike_distance=cfg.strike_distance, strike_bearing_deg=cfg.strike_bearing_deg)
+    return PathFollowApproach(walker, stage.policy, approach, task["future_points"], task["preview_seconds"])
+
+
+def teacher_rollout(stage, teacher, env_steps: int, steer_with_student: bool = False) -> TeacherRollout:
+    """``env_steps`` steps steered by ``teacher`` (or, a DAgger round, by the stage's mixture as it is now) with the
+    exploration start's latent noise, labelled with the teacher's latents at every state visited."""
+    policy, env, generator = stage.policy, stage.env, stage.generator
+    std = float(torch.exp(torch.tensor(stage.cfg.exploration.log_std_start)))
+    inputs, candidates, targets, critic_inputs, rewards, dones, finals = [], [], [], [], [], [], []
+    obs = env.reset()
+    with torch.no_grad():
+        for t in range(env_steps):
+            policy.mixture.update_normalizers(obs)
+            stage.critic.update_normalizer(obs)
+            cand = policy.prior_candidates(obs)
+            target, _ = teacher.choose(obs)
+            latent = policy.latents(obs, cand)[0] if steer_with_student else target
+            inputs.append({k: obs[k] for k in ("proprioception", "history", "task")})
+            candidates.append(cand)
+            targets.append(target)
+            critic_inputs.append(flat(obs))
+            obs, reward, terminated, truncated, info = env.step(policy.decode(obs, latent + std * torch.randn(latent.shape, generator=generator)))
+            rewards.append(reward.float())
+            dones.append((terminated | truncated).float())
+            if truncated.any():
+                ids, rows = info["done_ids"], truncated[info["done_ids"]]
+                finals.append((t, ids[rows], flat(select(info["final_observation"], rows))))
+    return TeacherRollout({k: torch.cat([o[k] for o in inputs]) for k in inputs[0]}, torch.cat(candidates), torch.cat(targets),
+                          torch.stack(critic_inputs), torch.stack(rewards), torch.stack(dones), finals, flat(obs))
+
+
+def fit_mixture(stage, inputs: dict[str, Tensor], candidates: Tensor, targets: Tensor, cfg: GateWarmStart, log=None) -> float:
+    """Mean squared error of the mixture's latents (gates and residuals) against the teacher's ``targets``; returns
+    the last epoch's mean loss."""
+    policy, generator = stage.policy, stage.generator
+    opt = torch.optim.Adam(policy.mixture.parameters(), lr=cfg.learning_rate)
+    batch, total = 512, len(targets)
+    for epoch in range(cfg.epochs):
+        order, loss_sum = torch.randperm(total, generator=generator), 0.0
+        for k in range(0, total, batch):
+            idx = order[k : k + batch]
+            z, _ = policy.latents({key: v[idx] for key, v in inputs.items()}, candidates[idx])
+            loss = nn.functional.mse_loss(z, targets[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            loss_sum += float(loss.detach()) * len(idx)
+        if log:
+            log({"warmstart_epoch": epoch + 1, "teacher_mse": loss_sum / total})
+    return loss_sum / total
+
+
+@torch.no_grad()
+def student_error(stage, data: TeacherRollout) -> float:
+    """The mixture's mean squared error to the teacher on a rollout's states."""
+    z, _ = stage.policy.latents(data.mixture_inputs, data.candidates)
+    return float(nn.functional.mse_loss(z, data.targets))
+
+
+def distil_teacher(stage, teacher, cfg: GateWarmStart, log=None) -> int:
+    """The mixture fitted to ``teacher`` on a teacher-steered rollout of ``cfg.env_steps`` steps, then
+    ``cfg.dagger_rounds`` rounds under the mixture (labelled by the teacher, added, refitted); the critic to the last
+    rollout's returns if ``cfg.critic_rounds``. Returns the samples used."""
+    data = teacher_rollout(stage, teacher, cfg.env_steps)
+    inputs, candidates, targets = data.mixture_inputs, data.candidates, data.targets
+    fit_mixture(stage, inputs, candidates, targets, cfg, log)
+    samples = len(targets)
+    for round_ in range(cfg.dagger_rounds):
+        data = teacher_rollout(stage, teacher, cfg.env_steps, steer_with_student=True)
+        samples += len(data.targets)
+        if log:
+            log({"dagger_round": round_ + 1, "closed_loop_teacher_mse": round(student_error(stage, data), 6)})
+        inputs = {k: torch.cat([v, data.mixture_inputs[k]]) for k, v in inputs.items()}
+        candidates, targets = torch.cat([candidates, data.candidates]), torch.cat([targets, data.targets])
+        fit_mixture(stage, inputs, candidates, targets, cfg, log)
+    if cfg.critic_rounds > 0:
+        fit_critic(stage, data, cfg, log)
+    return samples

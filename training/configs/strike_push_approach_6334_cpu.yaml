@@ -1,0 +1,45 @@
+# Strike (push) distilled from a composite teacher: the shipped path-follow skill walks up to the target (a straight
+# path toward it, ending 0.6 m short; skill_library/strike/approach.py), then every part takes the push prompt within
+# 0.8 m, facing the target to within 30 degrees. That teacher knocks over 28.1% of 512 random targets against the
+# prompt rule's 22.9% (docs/downstream.md). The instruction set is path follow's four walks (so the mixture can
+# reproduce the walker's latents) and the push; the gates and residuals regress the teacher's latents on a 1200-step
+# teacher rollout of 64 envs, then 4 DAgger rounds; no PPO after it (runner.iterations 0).
+#   python -m training.train_strike --config training/configs/strike_push_approach_6334_cpu.yaml --export DIR
+skills: ""
+style: push
+env: {num_envs: 64, max_episode_seconds: 10.0}
+task:
+  min_distance: 0.5
+  max_distance: 10.0
+  target_height: 1.6
+  target_radius: 0.15
+  target_mass: 10.0
+  approach_speed: 2.5
+  knocked_angle: 78.0
+  down_seconds: 2.0
+  fall_height: 0.3
+  energy_weight: 1.0e-5
+  energy_clip: 0.1
+  history_window: 60
+  history_frames: 6
+model:
+  prompts_arm:
+    - "someone takes a walk straight ahead"
+    - "the person was walking forward then turn left"
+    - "a person walks forward then turns to the right"
+    - "a person walks to his right"
+    - "a person pushes forward with both hands"
+  prompts_body:
+    - "someone takes a walk straight ahead"
+    - "the person was walking forward then turn left"
+    - "a person walks forward then turns to the right"
+    - "a person walks to his right"
+    - "a person pushes forward with both hands"
+  hidden: [256, 256]
+  critic_hidden: [512, 256]
+exploration: {log_std_start: -2.5, log_std_end: -3.0, anneal_start: 500, anneal_end: 1000, bound: 0.1, lambda_bound: 10.0, lambda_smooth: 0.1}
+algorithm: {steps_per_env: 32, epochs: 4, minibatches: 4, policy_lr: 2.0e-5, critic_lr: 1.0e-4, action_log_std: -2.5}
+runner: {iterations: 0, checkpoint_minutes: 5, update_threads: 1, out: runs/strike_push_approach_6334}
+steering: {teacher: path_follow, env_steps: 1200, epochs: 40, learning_rate: 1.0e-3, dagger_rounds: 4, strike: 4,
+           strike_distance: 0.8, strike_bearing_deg: 30.0, lead: 0.3, speed: 1.2, stop_gap: 0.6, max_bearing_deg: 90.0,
+           critic_rounds: 3, critic_epochs: 10}
