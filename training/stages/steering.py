@@ -44,6 +44,7 @@ class GateWarmStart:
     # and the gates refitted. The rule's own rollout never shows the states where the fitted gates go wrong (a blend
     # of walk and push near the target, a late turn), which is where a closed loop of fitted gates drifts off it.
     dagger_rounds: int = 0
+    refit_epochs: int = 0  # epochs of each DAgger refit over all the data so far, from the fit before (0: epochs)
 
 
 @dataclass
@@ -249,13 +250,14 @@ def teacher_rollout(stage, teacher, env_steps: int, steer_with_student: bool = F
                           torch.stack(critic_inputs), torch.stack(rewards), torch.stack(dones), finals, flat(obs))
 
 
-def fit_mixture(stage, inputs: dict[str, Tensor], candidates: Tensor, targets: Tensor, cfg: GateWarmStart, log=None) -> float:
-    """Mean squared error of the mixture's latents (gates and residuals) against the teacher's ``targets``; returns
-    the last epoch's mean loss."""
+def fit_mixture(stage, inputs: dict[str, Tensor], candidates: Tensor, targets: Tensor, cfg: GateWarmStart, log=None,
+                epochs: int | None = None) -> float:
+    """``epochs`` (default ``cfg.epochs``) of the mean squared error of the mixture's latents (gates and residuals)
+    against the teacher's ``targets``; returns the last epoch's mean loss."""
     policy, generator = stage.policy, stage.generator
     opt = torch.optim.Adam(policy.mixture.parameters(), lr=cfg.learning_rate)
     batch, total = 512, len(targets)
-    for epoch in range(cfg.epochs):
+    for epoch in range(cfg.epochs if epochs is None else epochs):
         order, loss_sum = torch.randperm(total, generator=generator), 0.0
         for k in range(0, total, batch):
             idx = order[k : k + batch]
@@ -292,7 +294,7 @@ def distil_teacher(stage, teacher, cfg: GateWarmStart, log=None) -> int:
             log({"dagger_round": round_ + 1, "closed_loop_teacher_mse": round(student_error(stage, data), 6)})
         inputs = {k: torch.cat([v, data.mixture_inputs[k]]) for k, v in inputs.items()}
         candidates, targets = torch.cat([candidates, data.candidates]), torch.cat([targets, data.targets])
-        fit_mixture(stage, inputs, candidates, targets, cfg, log)
+        fit_mixture(stage, inputs, candidates, targets, cfg, log, cfg.refit_epochs or cfg.epochs)
     if cfg.critic_rounds > 0:
         fit_critic(stage, data, cfg, log)
     return samples
