@@ -3,7 +3,7 @@
 # 0.8 m, facing the target to within 30 degrees. That teacher knocks over 28.1% of 512 random targets against the
 # prompt rule's 22.9% (docs/downstream.md). The instruction set is path follow's four walks (so the mixture can
 # reproduce the walker's latents) and the push; the gates and residuals regress the teacher's latents on a 1200-step
-# teacher rollout of 64 envs (20 epochs), then 4 DAgger rounds (5 epochs a refit over all the data); no PPO after it (runner.iterations 0).
+# teacher rollout of 64 envs (20 epochs), then 8 DAgger rounds (5 epochs a refit over all the data); no PPO after it (runner.iterations 0).
 #   python -m training.train_strike --config training/configs/strike_push_approach_6334_cpu.yaml --export DIR
 skills: ""
 style: push
@@ -40,6 +40,6 @@ model:
 exploration: {log_std_start: -2.5, log_std_end: -3.0, anneal_start: 500, anneal_end: 1000, bound: 0.1, lambda_bound: 10.0, lambda_smooth: 0.1}
 algorithm: {steps_per_env: 32, epochs: 4, minibatches: 4, policy_lr: 2.0e-5, critic_lr: 1.0e-4, action_log_std: -2.5}
 runner: {iterations: 0, checkpoint_minutes: 5, update_threads: 1, out: runs/strike_push_approach_6334}
-steering: {teacher: path_follow, env_steps: 1200, epochs: 20, refit_epochs: 5, learning_rate: 1.0e-3, dagger_rounds: 4, strike: 4,
+steering: {teacher: path_follow, env_steps: 1200, epochs: 20, refit_epochs: 5, learning_rate: 1.0e-3, dagger_rounds: 8, strike: 4,
            strike_distance: 0.8, strike_bearing_deg: 30.0, lead: 0.3, speed: 1.2, stop_gap: 0.6, max_bearing_deg: 90.0,
            critic_rounds: 3, critic_epochs: 10}
