@@ -319,6 +319,7 @@ def test_the_path_follow_approach_walks_with_the_walker_and_strikes_with_the_str
     torch.testing.assert_close(z[[0, 2]], walk[[0, 2]])
     strike = striker.prior(obs)
     torch.testing.assert_close(z[1], torch.cat([strike[p][1, 2] for p in parts]))
+    torch.testing.assert_close(approach.choose(obs, striker.prior_candidates(obs))[0], z)  # candidates given: the same
     targets, _ = approach.act(obs)
     assert targets.shape == (n, NUM_DOFS)
     with pytest.raises(ValueError, match="strike prompt 5 is not one of the strike policy's 3 prompts"):

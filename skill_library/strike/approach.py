@@ -24,6 +24,7 @@ import torch
 from torch import Tensor, nn
 
 from skill_library.language_prior import LanguageGuidedPolicy
+from skill_library.strike.steering import close_and_facing
 
 __all__ = ["ApproachConfig", "PathFollowApproach", "approach_path"]
 
@@ -74,22 +75,27 @@ class PathFollowApproach(nn.Module):
 
     def striking(self, task: Tensor) -> Tensor:
         """(n,) bool: close to the target and facing it."""
-        target = task[:, :2]
-        bearing = torch.rad2deg(torch.atan2(target[:, 1], target[:, 0])).abs()
-        return (target.norm(dim=-1) < self.cfg.strike_distance) & (bearing < self.cfg.strike_bearing_deg)
+        return close_and_facing(task[:, :2], self.cfg.strike_distance, self.cfg.strike_bearing_deg)
 
     @torch.no_grad()
-    def choose(self, obs: Mapping[str, Tensor]) -> tuple[Tensor, Tensor]:
-        """(z (n, parts * latent), striking (n,) bool)."""
+    def choose(self, obs: Mapping[str, Tensor], striker_candidates: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """(z (n, parts * latent), striking (n,) bool). ``striker_candidates``: the strike policy's
+        ``prior_candidates(obs)`` if already computed (a distillation rollout has them), else the prior runs on the
+        striking rows."""
         task = obs["task"]
         walk_obs = dict(obs)
         walk_obs["task"] = approach_path(task[:, :2], self.cfg, self.future_points, self.preview_seconds)
         z, _ = self.walker.latents(walk_obs)
         strike = self.striking(task)
         if bool(strike.any()):
-            rows = {k: v[strike] for k, v in obs.items()}
-            candidates = self.striker.prior(rows)
-            z[strike] = torch.cat([candidates[p][:, self.cfg.strike] for p in self.part_names], dim=-1)
+            if striker_candidates is None:
+                candidates = self.striker.prior({k: v[strike] for k, v in obs.items()})
+                chosen = torch.cat([candidates[p][:, self.cfg.strike] for p in self.part_names], dim=-1)
+            else:
+                prior = self.striker.prior
+                parts = striker_candidates[strike].reshape(-1, len(self.part_names), prior.num_branches, prior.latent_dim)
+                chosen = parts[:, :, self.cfg.strike].flatten(1)
+            z[strike] = chosen
         return z, strike
 
     @torch.no_grad()

@@ -16,7 +16,13 @@ from torch import Tensor
 
 from skill_library.path_follow.steering import bearing_choice
 
-__all__ = ["StrikeApproachRule"]
+__all__ = ["StrikeApproachRule", "close_and_facing"]
+
+
+def close_and_facing(target_xy: Tensor, distance: float, bearing_deg: float) -> Tensor:
+    """(n,) bool: the target (n, 2, heading frame) within ``distance`` m and within ``bearing_deg`` of the heading."""
+    bearing = torch.rad2deg(torch.atan2(target_xy[:, 1], target_xy[:, 0])).abs()
+    return (target_xy.norm(dim=-1) < distance) & (bearing < bearing_deg)
 
 
 @dataclass
@@ -32,9 +38,7 @@ class StrikeApproachRule:
     def choice(self, task: Tensor) -> Tensor:
         target = task[:, :2]
         walk = bearing_choice(target, self.straight, self.left, self.right, self.threshold_deg)
-        bearing = torch.rad2deg(torch.atan2(target[:, 1], target[:, 0])).abs()
-        close = (target.norm(dim=-1) < self.strike_distance) & (bearing < self.strike_bearing_deg)
-        return torch.where(close, self.strike, walk)
+        return torch.where(close_and_facing(target, self.strike_distance, self.strike_bearing_deg), self.strike, walk)
 
     def prompt_indices(self) -> tuple[int, ...]:
         return self.straight, self.left, self.right, self.strike

@@ -28,7 +28,7 @@ from ..algorithms.storage import select
 from ..critic import flat
 
 __all__ = ["GateWarmStart", "SteeringConfig", "StrikeSteeringConfig", "RuleRollout", "rule_rollout", "fit_gates", "fit_critic",
-           "warm_start_gates", "gate_choices", "TeacherRollout", "teacher_rollout", "fit_mixture", "distil_teacher", "approach_teacher"]
+           "warm_start_gates", "gate_choices", "steered_rollout", "TeacherRollout", "teacher_rollout", "fit_mixture", "distil_teacher", "approach_teacher"]
 
 
 @dataclass
@@ -83,23 +83,20 @@ class RuleRollout:
     last: Tensor  # (N, D) the observation after the last step
 
 
-def rule_rollout(stage, rule, env_steps: int, steer_with_gates: bool = False) -> RuleRollout:
-    """Rolls the frozen prior out under ``rule`` (one-hot gates, no residual, the exploration start's latent noise), or
-    with ``steer_with_gates`` under the stage's own mixture (its gates as they are now), labelled with the rule's
-    choices all the same (a DAgger round: the states the fitted gates reach, with what the rule would pick there)."""
+def steered_rollout(stage, env_steps: int, act) -> tuple[dict[str, Tensor], tuple]:
+    """``env_steps`` steps of the stage's env under ``act(obs) -> (latent, record)`` with the exploration start's latent
+    noise, the mixture's and the critic's normalisers updated on the way. Returns the records (each key concatenated
+    step-major) and the critic's data: (flat observations (T, N, D), rewards (T, N), dones (T, N), finals, last)."""
     policy, env, generator = stage.policy, stage.env, stage.generator
-    steered = policy if steer_with_gates else \
-        LanguageGuidedPolicy(policy.prior, RuleMixture(policy.part_names, policy.mixture.num_branches, rule), policy.decoder)
     std = float(torch.exp(torch.tensor(stage.cfg.exploration.log_std_start)))
-    gate_inputs, choices, critic_inputs, rewards, dones, finals = [], [], [], [], [], []
+    records, critic_inputs, rewards, dones, finals = [], [], [], [], []
     obs = env.reset()
     with torch.no_grad():
         for t in range(env_steps):
             policy.mixture.update_normalizers(obs)
             stage.critic.update_normalizer(obs)
-            latent, _ = steered.latents(obs)
-            gate_inputs.append({k: obs[k] for k in ("proprioception", "history", "task")})
-            choices.append(rule.choice(obs["task"]))  # the same prompt for every part
+            latent, record = act(obs)
+            records.append({"mixture_inputs": {k: obs[k] for k in ("proprioception", "history", "task")}, **record})
             critic_inputs.append(flat(obs))
             obs, reward, terminated, truncated, info = env.step(policy.decode(obs, latent + std * torch.randn(latent.shape, generator=generator)))
             rewards.append(reward.float())
@@ -107,8 +104,24 @@ def rule_rollout(stage, rule, env_steps: int, steer_with_gates: bool = False) ->
             if truncated.any():
                 ids, rows = info["done_ids"], truncated[info["done_ids"]]
                 finals.append((t, ids[rows], flat(select(info["final_observation"], rows))))
-    return RuleRollout({k: torch.cat([o[k] for o in gate_inputs]) for k in gate_inputs[0]}, torch.cat(choices),
-                       torch.stack(critic_inputs), torch.stack(rewards), torch.stack(dones), finals, flat(obs))
+    joined = {k: torch.cat([r[k] for r in records]) for k in records[0] if k != "mixture_inputs"}
+    joined["mixture_inputs"] = {k: torch.cat([r["mixture_inputs"][k] for r in records]) for k in records[0]["mixture_inputs"]}
+    return joined, (torch.stack(critic_inputs), torch.stack(rewards), torch.stack(dones), finals, flat(obs))
+
+
+def rule_rollout(stage, rule, env_steps: int, steer_with_gates: bool = False) -> RuleRollout:
+    """Rolls the frozen prior out under ``rule`` (one-hot gates, no residual, the exploration start's latent noise), or
+    with ``steer_with_gates`` under the stage's own mixture (its gates as they are now), labelled with the rule's
+    choices all the same (a DAgger round: the states the fitted gates reach, with what the rule would pick there)."""
+    policy = stage.policy
+    steered = policy if steer_with_gates else \
+        LanguageGuidedPolicy(policy.prior, RuleMixture(policy.part_names, policy.mixture.num_branches, rule), policy.decoder)
+
+    def act(obs):
+        return steered.latents(obs)[0], {"choices": rule.choice(obs["task"])}  # the same prompt for every part
+
+    records, critic = steered_rollout(stage, env_steps, act)
+    return RuleRollout(records["mixture_inputs"], records["choices"], *critic)
 
 
 def fit_gates(stage, gate_inputs: dict[str, Tensor], labels: Tensor, cfg: GateWarmStart, log=None) -> None:
@@ -225,29 +238,16 @@ def approach_teacher(stage, cfg: StrikeSteeringConfig):
 def teacher_rollout(stage, teacher, env_steps: int, steer_with_student: bool = False) -> TeacherRollout:
     """``env_steps`` steps steered by ``teacher`` (or, a DAgger round, by the stage's mixture as it is now) with the
     exploration start's latent noise, labelled with the teacher's latents at every state visited."""
-    policy, env, generator = stage.policy, stage.env, stage.generator
-    std = float(torch.exp(torch.tensor(stage.cfg.exploration.log_std_start)))
-    inputs, candidates, targets, critic_inputs, rewards, dones, finals = [], [], [], [], [], [], []
-    obs = env.reset()
-    with torch.no_grad():
-        for t in range(env_steps):
-            policy.mixture.update_normalizers(obs)
-            stage.critic.update_normalizer(obs)
-            cand = policy.prior_candidates(obs)
-            target, _ = teacher.choose(obs)
-            latent = policy.latents(obs, cand)[0] if steer_with_student else target
-            inputs.append({k: obs[k] for k in ("proprioception", "history", "task")})
-            candidates.append(cand)
-            targets.append(target)
-            critic_inputs.append(flat(obs))
-            obs, reward, terminated, truncated, info = env.step(policy.decode(obs, latent + std * torch.randn(latent.shape, generator=generator)))
-            rewards.append(reward.float())
-            dones.append((terminated | truncated).float())
-            if truncated.any():
-                ids, rows = info["done_ids"], truncated[info["done_ids"]]
-                finals.append((t, ids[rows], flat(select(info["final_observation"], rows))))
-    return TeacherRollout({k: torch.cat([o[k] for o in inputs]) for k in inputs[0]}, torch.cat(candidates), torch.cat(targets),
-                          torch.stack(critic_inputs), torch.stack(rewards), torch.stack(dones), finals, flat(obs))
+    policy = stage.policy
+
+    def act(obs):
+        candidates = policy.prior_candidates(obs)
+        target, _ = teacher.choose(obs, candidates)
+        latent = policy.latents(obs, candidates)[0] if steer_with_student else target
+        return latent, {"candidates": candidates, "targets": target}
+
+    records, critic = steered_rollout(stage, env_steps, act)
+    return TeacherRollout(records["mixture_inputs"], records["candidates"], records["targets"], *critic)
 
 
 def fit_mixture(stage, inputs: dict[str, Tensor], candidates: Tensor, targets: Tensor, cfg: GateWarmStart, log=None,
