@@ -162,7 +162,7 @@ def test_spawn_near_an_object_stands_beyond_its_footprint_facing_it():
     from hetskills_runtime.program.models import Spawn
     from hetskills_runtime.sim.scene import Box, Chair, Scene, StrikeTarget
 
-    scene = Scene(objects=[Chair(name="chair", position=(3.0, 0.0, 0.0), seat_height=0.45),
+    scene = Scene(objects=[Chair(name="chair", position=(3.0, 0.0, 0.0), seat_height=0.45, seat_size=(0.45, 0.45)),
                            Box(name="box", position=(0.0, 2.0, 0.15), size=(0.4, 0.3, 0.3), yaw=math.pi / 2),
                            StrikeTarget(name="pole", position=(0.0, 0.0, 0.0), radius=0.2)])
     executor = SimpleNamespace(program=SimpleNamespace(scene=scene))

@@ -162,6 +162,33 @@ def test_chair_is_fitted_under_the_seated_pelvis_facing_the_sitter(sitting_clip)
     assert 0.1 < pelvis[2] - chair.seat_height < 0.18
 
 
+def test_fitted_seats_are_deep_enough_to_carry_the_sitter_ahead_of_the_pelvis(sitting_clip):
+    from hetskills_runtime.motion.scene_fit import SEAT_DEPTH, fit_chairs, seated_runs
+    from hetskills_runtime.sim.scene import Chair
+
+    (fitted,) = fit_chairs(sitting_clip)
+    chair = Chair.model_validate(fitted)
+    assert chair.seat_size == (SEAT_DEPTH, 0.45) == Chair.model_fields["seat_size"].default and SEAT_DEPTH == 0.6
+    a, b = seated_runs(sitting_clip)[0]
+    forward = np.array([math.cos(chair.yaw), math.sin(chair.yaw)])
+    front = np.asarray(chair.position[:2]) @ forward + chair.seat_size[0] / 2
+    # The seated pelvis joint rests at least 0.15 m behind the front edge: the thighs lie on the seat.
+    assert front - sitting_clip.root_pos[a:b, :2].mean(0) @ forward > 0.15
+
+
+def test_clip_chairs_of_another_seat_size_get_their_own_mocap_bodies():
+    from hetskills_runtime.sim.clip_scene import PARKED_POSITION, ClipFurniture
+
+    chair = {"kind": "chair", "name": "chair", "position": [1.0, 2.0, 0.0], "yaw": 0.0, "seat_height": 0.45}
+    # A library fitted with 0.45 m seats (scene fit 2) beside the default 0.6 m one.
+    furniture = ClipFurniture([[], [chair], [{**chair, "seat_size": [0.45, 0.45]}], [{**chair, "seat_size": [0.6, 0.45]}]])
+    # Each clip's chair takes the body of its seat size; the others are parked under the floor.
+    assert furniture.names == ["clip_chair0", "clip_chair0d45w45"]
+    placed = furniture.pos[:, :, 2] > PARKED_POSITION[2] / 2
+    assert placed.tolist() == [[False, False], [True, False], [False, True], [True, False]]
+    assert 'size="0.225 0.225' in furniture.mjcf_worldbody()[1]  # the 0.45 m seat's half depth and half width
+
+
 def test_tracking_world_moves_each_envs_chairs_to_its_clip():
     rot = np.zeros((31, 24, 4), np.float32)
     rot[..., 0] = 1

@@ -272,6 +272,27 @@ def test_named_poses_are_frames_around_the_seated_run_and_surfaces_are_seat_or_t
     assert surface(couch) == pytest.approx((1.0, 0.5, 0.4, 1.0))
 
 
+def test_a_sit_pose_is_pinned_to_the_back_of_the_seat_so_a_deeper_chair_keeps_the_sitter_off_its_front_edge():
+    from types import SimpleNamespace
+
+    from skill_library.scene_interaction.goal import seat_anchor
+    from skill_library.scene_interaction.skill import SceneInteractionSkill
+
+    lib = MotionLibrary.from_clips([sitting_clip("a")])
+    lib.entries[0].scene = [{**CLIP_CHAIR, "seat_size": [0.65, 0.45]}]  # the clip's chair: 0.65 deep, its centre 0.3 m ahead
+    assert seat_anchor(lib.entries[0].scene[0]) == pytest.approx((0.3 - 0.325, 0.0))
+    context, sit = SimpleNamespace(library=lib, library_dir=None), SimpleNamespace(pose="sit", offset=None, heading=None)
+    pelvis = {}
+    for depth in (0.45, 0.65):
+        chair = {"kind": "chair", "name": "seat", "position": [2.0, 1.0, 0.0], "yaw": math.pi / 2, "seat_height": 0.4,
+                 "seat_size": [depth, 0.45]}
+        pelvis[depth] = SceneInteractionSkill()._target(sit, context, chair, 1).root_pos[0]
+    # The clip's pelvis (at the origin) sits 0.025 m ahead of its chair's back edge; on a chair facing +y whose back
+    # edge is at y = 1 - depth / 2, the pose sits that far ahead of it, whatever the depth.
+    for depth, p in pelvis.items():
+        assert float(p[0]) == pytest.approx(2.0, abs=1e-5) and float(p[1]) == pytest.approx(1.0 - depth / 2 + 0.025, abs=1e-5)
+
+
 # -- the seat in the goal, seat heights, the sit evaluation ---------------------------------------
 def _turned(yaw: float, shift, pos: torch.Tensor) -> torch.Tensor:
     c, s = math.cos(yaw), math.sin(yaw)

@@ -96,7 +96,8 @@ def test_the_no_prior_ablation_is_the_residual_alone_and_its_export_runs_as_the_
 
     skills = export_untrained_tracking(tmp_path / "skills", seed=0)
     cfg = load_pick_place_config("pick_up", "training/configs/pick_up_no_prior_cpu.yaml",
-                                 {**TINY, "skills": str(skills), "runner.out": str(tmp_path / "run")})
+                                 {**TINY, "skills": str(skills), "runner.out": str(tmp_path / "run"),
+                                  "runner.resume_from": ""})  # a fresh start, not the committed resume point
     assert cfg.model.use_prior is False
     stage = pick_place_stage("pick_up", cfg, prior=tiny_prior(), encode=fake_encode)
     mixture, prior = stage.policy.mixture, stage.policy.prior

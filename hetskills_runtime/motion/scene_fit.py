@@ -10,7 +10,12 @@ The SAMP-derived sitting clips carry no chair. Where the character sits, the sea
   hang lower than the seat when the seat is below knee height), less ``seat_clearance``;
 - **yaw**: the pelvis heading while seated (the sitter faces the chair's ``forward``);
 - **position**: the backrest's inner face ``back_clearance`` behind the rearmost point of the
-  pelvis and trunk geoms, so the seat lies under the thighs and a leaning sitter meets the back.
+  pelvis and trunk geoms, so the seat lies under the thighs and a leaning sitter meets the back;
+- **depth**: the default :class:`~..sim.scene.Chair` seat, 0.6 x 0.45 m, for every seat. The SAMP
+  sitters lean back, their pelvis joint resting 0.2-0.5 m ahead of the backrest (median 0.33 m): on a
+  0.45 m seat it sat within 5 cm of the front edge for 40% of the seated runs, past it for 15%, and
+  the tracker slid off. Of the depths tried (``docs/motion_foundation.md``) 0.6 m kept the most
+  sitters on the seat; a seat fitted to end short of each sitter's knees (0.45-0.75 m) kept fewer.
 
 The result is a list of :class:`~..sim.scene.Chair` dicts in the clip's world frame, stored in
 the clip's manifest entry (``scene``) and loaded into the training and evaluation worlds.
@@ -30,14 +35,15 @@ from ..character import rotations as R
 from ..character.kinematics import local_rot_to_hinges
 from ..character.mjcf import humanoid_mjcf
 from ..character.skeleton import BODY_NAMES
+from ..sim.scene import CHAIR_BACK_THICKNESS, Chair
 from .clip import MotionClip, derive
 
 # Bump when fitting changes what it returns: the build refits (re-imports) the sitting clips.
-SCENE_FIT_VERSION = 2
+SCENE_FIT_VERSION = 3  # 3: 0.6 m deep seats
 
-# The fixed chair geometry the simulator uses for clip chairs (sim/scene.py Chair defaults).
-SEAT_DEPTH = 0.45
-BACK_THICKNESS = 0.05
+# The fitted chairs are the simulator's default chair (sim/scene.py Chair).
+SEAT_DEPTH, SEAT_WIDTH = Chair.model_fields["seat_size"].default
+BACK_THICKNESS = CHAIR_BACK_THICKNESS
 # The fixed couch footprint (a platform; sim/clip_scene.py): long and wide enough for a lying SMPL body.
 COUCH_LENGTH = 2.0
 COUCH_WIDTH = 0.8
@@ -244,6 +250,6 @@ def fit_chairs(clip: MotionClip, cfg: ChairFitConfig | None = None, name: str = 
         chairs.append({
             "kind": "chair", "name": f"{name}{k}" if len(seats) > 1 else name,
             "position": [round(float(centre[0]), 4), round(float(centre[1]), 4), 0.0],
-            "yaw": round(yaw, 4), "seat_height": round(seat_height, 4),
+            "yaw": round(yaw, 4), "seat_height": round(seat_height, 4), "seat_size": [SEAT_DEPTH, SEAT_WIDTH],
         })
     return chairs

@@ -10,8 +10,11 @@ static geometry but can move between episodes.
 Each kind has one fixed geometry, built at a reference height; a clip's height moves the
 whole body up or down (the rest of it sinks under the floor, where nothing touches it):
 
-- chair: the default :class:`~..scene.Chair` (seat 0.45 x 0.45 m, back 0.45 m) at seat
-  height ``REFERENCE_SEAT_HEIGHT``;
+- chair: a :class:`~..scene.Chair` (back 0.45 m) at seat height ``REFERENCE_SEAT_HEIGHT`` with the
+  seat size of the clip's chair (``seat_size``; the fit gives every seat the default 0.6 x 0.45 m,
+  ``motion/scene_fit.py``): one mocap body per chair slot and seat size present, ``clip_chair<k>`` for
+  the default size and ``clip_chair<k>d<depth cm>w<width cm>`` for others (a library fitted with other
+  seats); a clip uses the body of its chair's size and parks the rest;
 - couch: a :class:`~..scene.Platform` of the clip's footprint (the fit uses one fixed
   footprint) and ``REFERENCE_COUCH_HEIGHT`` tall.
 """
@@ -29,6 +32,7 @@ from .backend import SimBackend
 from .scene import Chair, Platform, Scene
 
 REFERENCE_SEAT_HEIGHT = 0.45
+_DEFAULT_SEAT = tuple(Chair.model_fields["seat_size"].default)
 REFERENCE_COUCH_HEIGHT = 1.0
 PARKED_POSITION = (0.0, 0.0, -20.0)
 
@@ -47,9 +51,21 @@ class _Kind:
             return obj.seat_height - REFERENCE_SEAT_HEIGHT
         return obj.size[2] - REFERENCE_COUCH_HEIGHT
 
-    def mjcf(self, name: str, template) -> str:
+    def variant(self, obj) -> tuple[int, int] | None:
+        """Which body of a slot ``obj`` takes: a chair's seat size in cm; None: one body per slot (couches)."""
+        if self.kind != "chair":
+            return None
+        return round(100 * obj.seat_size[0]), round(100 * obj.seat_size[1])
+
+    def body_name(self, k: int, variant: tuple[int, int] | None) -> str:
+        if variant is None or variant == tuple(round(100 * v) for v in _DEFAULT_SEAT):
+            return f"{self.prefix}{k}"
+        return f"{self.prefix}{k}d{variant[0]}w{variant[1]}"
+
+    def mjcf(self, name: str, template, variant: tuple[int, int] | None = None) -> str:
         if self.kind == "chair":
-            return Chair(name=name, position=PARKED_POSITION, seat_height=REFERENCE_SEAT_HEIGHT).mjcf(mocap=True)
+            size = _DEFAULT_SEAT if variant is None else (variant[0] / 100, variant[1] / 100)
+            return Chair(name=name, position=PARKED_POSITION, seat_height=REFERENCE_SEAT_HEIGHT, seat_size=size).mjcf(mocap=True)
         size = (template.size[0], template.size[1], REFERENCE_COUCH_HEIGHT)
         return Platform(name=name, position=PARKED_POSITION, size=size, rgba=(0.45, 0.5, 0.62, 1.0)).mjcf(mocap=True)
 
@@ -67,16 +83,17 @@ class ClipFurniture:
         pos_rows, rot_rows = [], []
         for kind in KINDS:
             objects = [[kind.parse(o) for o in objs if o.get("kind") == kind.kind] for objs in scenes]
-            count = max((len(o) for o in objects), default=0)
             template = next((o[0] for o in objects if o), None)
-            for k in range(count):
-                name = f"{kind.prefix}{k}"
+            slots = sorted({(k, kind.variant(o)) for objs in objects for k, o in enumerate(objs)},
+                           key=lambda s: (s[0], kind.body_name(s[0], s[1]) != f"{kind.prefix}{s[0]}", s[1] or (0, 0)))  # the default first
+            for k, variant in slots:
+                name = kind.body_name(k, variant)
                 self.names.append(name)
-                self._xml.append(kind.mjcf(name, template))
+                self._xml.append(kind.mjcf(name, template, variant))
                 pos = torch.tensor(PARKED_POSITION).repeat(len(scenes), 1)
                 rot = torch.tensor([1.0, 0.0, 0.0, 0.0]).repeat(len(scenes), 1)
                 for c, clip_objects in enumerate(objects):
-                    if k < len(clip_objects):
+                    if k < len(clip_objects) and kind.variant(clip_objects[k]) == variant:
                         obj = clip_objects[k]
                         x, y, z = obj.position
                         pos[c] = torch.tensor([x, y, z + kind.lift(obj)])

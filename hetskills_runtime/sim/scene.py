@@ -223,7 +223,8 @@ class Chair(SceneObject):
     seat_height: Annotated[float, Field(gt=CHAIR_SEAT_THICKNESS, allow_inf_nan=False)] = Field(
         0.45, description="Height of the seat surface above `position` (m)."
     )
-    seat_size: tuple[Length, Length] = Field((0.45, 0.45), description="Seat depth (local x) and width (local y) (m).")
+    # 0.6 m deep: the library's sitters lean back with the pelvis 0.2-0.5 m ahead of the backrest (motion/scene_fit.py)
+    seat_size: tuple[Length, Length] = Field((0.6, 0.45), description="Seat depth (local x) and width (local y) (m).")
     back_height: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
         0.45, description="Height of the backrest above the seat surface (m); 0 = a stool."
     )

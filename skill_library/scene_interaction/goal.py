@@ -16,6 +16,8 @@ centre and its yaw, the same way. The floor is at z = 0.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor
 
@@ -27,13 +29,27 @@ SEAT_DIM = 6
 SCENE_GOAL_DIM = KEYFRAME_GOAL_DIM + SEAT_DIM  # 439
 
 
+def _scene_object(obj):
+    """A chair or platform scene object from itself or its dict."""
+    return next(k for k in KINDS if k.kind == obj.get("kind")).parse(obj) if isinstance(obj, dict) else obj
+
+
 def surface(obj) -> tuple[float, float, float, float]:
     """(x, y, surface height, yaw) of a chair (its seat) or a platform (its top), a scene object or a dict."""
-    kind = obj.get("kind") if isinstance(obj, dict) else obj.kind
-    if isinstance(obj, dict):
-        obj = next(k for k in KINDS if k.kind == kind).parse(obj)
+    obj = _scene_object(obj)
     x, y, z = obj.position
-    return float(x), float(y), float(z + (obj.seat_height if kind == "chair" else obj.size[2])), float(obj.yaw)
+    return float(x), float(y), float(z + (obj.seat_height if obj.kind == "chair" else obj.size[2])), float(obj.yaw)
+
+
+def seat_anchor(obj) -> tuple[float, float]:
+    """(x, y) where a pose is pinned to a seat: a chair's backrest edge of the seat (a sitter's pelvis rests at a
+    fixed distance ahead of the back, whatever the seat's depth), a platform's top centre. A scene object or a dict."""
+    obj = _scene_object(obj)
+    x, y, _ = obj.position
+    if obj.kind != "chair":
+        return float(x), float(y)
+    half = obj.seat_size[0] / 2
+    return float(x - half * math.cos(obj.yaw)), float(y - half * math.sin(obj.yaw))
 
 
 def seat_of(scene: list[dict]) -> tuple[float, float, float, float] | None:

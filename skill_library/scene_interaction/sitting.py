@@ -17,7 +17,7 @@ pelvis within ``SEAT_RADIUS`` (10 cm, horizontally) of the seat's *rest point* a
 for at least ``SIT_SECONDS`` (1 s) without a break. The rest point is where the clips' pelvis joint
 rests on that chair: the ``sit`` target's pelvis, placed on the episode's chair. The issue says "the
 seat centre"; the pelvis *joint* of a seated SMPL body sits ahead of the buttocks' contact, and on the
-library's SAMP fits it is about 18 cm ahead of the fitted seat's geometric centre (``target_distance_m``
+library's SAMP fits it is about 10 cm ahead of the fitted 0.6 m seat's geometric centre (``target_distance_m``
 reports it), so the geometric centre would fail a policy that sits exactly as the clips do; **stood** -- afterwards, by the schedule's end, the
 pelvis back above seat height + ``STAND_MARGIN`` (0.25 m); **fell** -- the pelvis below the
 executor's ``FALL_HEIGHT`` (0.3 m; a fall of the humanoid, which has no reference here to measure

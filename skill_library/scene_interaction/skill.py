@@ -8,7 +8,8 @@ unchanged): target i is due ``duration_1 + .. + duration_i`` seconds after the u
   ``lie``: of the first with a couch it lies on) -- a frame of that SAMP clip's reference (``sit``: the middle of its first
   seated run; ``turn``: 0.5 s before it, stood in front of the chair; ``stand``: 0.5 s after it;
   ``lie``: the middle of the first lying run), moved with the clip's furniture onto the program's
-  object: turned by the yaw difference, the clip's chair (couch) put on the object, raised by the
+  object: turned by the yaw difference, the clip's chair put on the object by the back edge of its seat (a couch by
+  its centre: :func:`.goal.seat_anchor`), raised by the
   difference of the seat (top) heights as the training task raises a clip for a drawn seat height
   (a chair clip's frame by ``w`` times it: all of it seated, none 0.5 s or more from the seated run;
   a couch's frame by all of it);
@@ -39,7 +40,7 @@ from skill_library.text_to_motion.task import alignment
 from skill_library.tracking.goal import align_reference, yaw_quat
 
 from .encoder import SceneInteractionEncoder, SceneInteractionEncoderConfig
-from .goal import seat_goal, surface
+from .goal import seat_anchor, seat_goal, surface
 from .task import SceneInteractionTaskConfig, seated_weight
 
 __all__ = ["SceneInteractionSkill", "SeatSchedule", "pose_frame", "surface"]
@@ -158,10 +159,12 @@ class SceneInteractionSkill(InbetweeningSkill):
             lib, index = self._furniture_clip(context, kind)
             frame = pose_frame(lib, index, target.pose)
             pose = lib.state([index] * n, [frame / float(lib.fps[index])] * n)
-            cx, cy, ch, cyaw = surface(next(o for o in lib.entries[index].scene if o.get("kind") == kind))
+            clip_object = next(o for o in lib.entries[index].scene if o.get("kind") == kind)
+            _, _, ch, cyaw = surface(clip_object)
+            (cx, cy), anchor = seat_anchor(clip_object), seat_anchor(obj)
             yaw = torch.full((n,), oyaw - cyaw)
             turned = R.quat_rotate(yaw_quat(yaw), torch.tensor([[cx, cy, 0.0]]).expand(n, 3))
-            placed = align_reference(pose, yaw, torch.tensor([ox, oy]) - turned[:, :2])
+            placed = align_reference(pose, yaw, torch.tensor(anchor) - turned[:, :2])
             placed = _raised(placed, (oh - ch) * _lift_share(lib, index, kind, frame))
         else:
             if target.pose.clip is None:

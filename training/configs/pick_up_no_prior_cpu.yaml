@@ -27,4 +27,5 @@ model:
   use_prior: false
 exploration: {log_std_start: -2.5, log_std_end: -3.0, anneal_start: 500, anneal_end: 1000, bound: 0.1, lambda_bound: 10.0, lambda_smooth: 0.1}
 algorithm: {steps_per_env: 32, epochs: 4, minibatches: 4, policy_lr: 1.0e-4, critic_lr: 1.0e-4, action_log_std: -2.5}
-runner: {iterations: 2000, checkpoint_minutes: 5, update_threads: 2, out: runs/pick_up_no_prior}
+runner: {iterations: 2000, checkpoint_minutes: 5, update_threads: 2, out: runs/pick_up_no_prior,
+         resume_from: training/checkpoints/pick_up_no_prior_cpu.pt}  # iteration 1297, 2.66 M samples (docs/downstream.md)
