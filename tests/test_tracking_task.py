@@ -134,3 +134,20 @@ def test_a_dataset_share_keeps_every_group_drawn():
     assert plain.probabilities()[3] == 0.0
     with pytest.raises(ValueError, match="group_share"):
         FailureRateSampler(4, torch.Generator(), groups=groups, group_share=1.5)
+
+
+def test_a_focus_share_goes_to_the_focus_clips_by_failure_rate():
+    focus = torch.tensor([False, False, True, True])
+    sampler = FailureRateSampler(4, torch.Generator().manual_seed(0), floor=0.0, focus=focus, focus_share=0.5)
+    sampler.failure_rate = torch.tensor([1.0, 1.0, 0.5, 0.0])
+    p = sampler.probabilities()
+    # 0.5 by failure rate over all four (rates sum to 2.5), 0.5 over the focus clips alone (only clip 2 fails)
+    torch.testing.assert_close(p, torch.tensor([0.5 / 2.5, 0.5 / 2.5, 0.5 * 0.5 / 2.5 + 0.5, 0.0]))
+    grouped = FailureRateSampler(4, torch.Generator(), floor=0.0, groups=torch.tensor([0, 0, 1, 1]), group_share=0.2,
+                                 focus=focus, focus_share=0.5)
+    grouped.failure_rate = sampler.failure_rate.clone()
+    assert torch.isclose(grouped.probabilities().sum(), torch.tensor(1.0))
+    with pytest.raises(ValueError, match=r"focus_share must be in \[0, 1 - group_share = 0.6\], got 0.7"):
+        FailureRateSampler(4, torch.Generator(), groups=torch.tensor([0, 0, 1, 1]), group_share=0.4, focus=focus, focus_share=0.7)
+    with pytest.raises(ValueError, match="no clip is in the focus"):
+        FailureRateSampler(4, torch.Generator(), focus=torch.zeros(4, dtype=torch.bool), focus_share=0.3)

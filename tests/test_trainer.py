@@ -137,3 +137,35 @@ def test_policy_average_follows_the_polyak_rule_resumes_and_exports(library, tmp
     assert main([*plain_args, "--iterations", "0", "--export", str(tmp_path / "x"), "--weights", "average"]) == 2
     assert "weights 'average' needs runner.policy_average_decay > 0" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_a_frozen_decoder_keeps_its_fingerprint_while_the_encoder_trains(library, tmp_path):
+    cfg = {**TINY, "runner.out": str(tmp_path / "frozen"), "runner.policy_average_decay": 0.5, "freeze_decoder": True}
+    trainer = TrackingStage(load_train_config(None, cfg), library)
+    decoder_before = trainer.policy.decoder.fingerprint()
+    encoder_before = {k: v.clone() for k, v in trainer.policy.encoder.state_dict().items()}
+    trainer.train(2)
+    assert trainer.policy.decoder.fingerprint() == decoder_before
+    assert trainer.runner.policy_average.decoder.fingerprint() == decoder_before
+    changed = [k for k, v in trainer.policy.encoder.state_dict().items() if not torch.equal(v, encoder_before[k])]
+    assert any(k.endswith("weight") for k in changed) and any(k.endswith("mean") for k in changed)
+
+    free = TrackingStage(load_train_config(None, {**cfg, "runner.out": str(tmp_path / "free"), "freeze_decoder": False}), library)
+    free.train(1)
+    assert free.policy.decoder.fingerprint() != decoder_before
+
+
+def test_init_from_average_starts_from_the_polyak_average_not_the_last_iterate(library, tmp_path):
+    first = TrackingStage(load_train_config(None, {**TINY, "runner.out": str(tmp_path / "a"), "runner.policy_average_decay": 0.5}), library)
+    first.train(2)
+    first.runner.save_resume_point(tmp_path / "point.pt")
+    average = first.runner.policy_average.decoder.fingerprint()
+    assert average != first.policy.decoder.fingerprint()
+    cfg = {**TINY, "runner.out": str(tmp_path / "b"), "runner.init_from": str(tmp_path / "point.pt"), "runner.init_from_average": True,
+           "runner.policy_average_decay": 0.5, "freeze_decoder": True}
+    fine_tune = TrackingStage(load_train_config(None, cfg), library)
+    assert fine_tune.runner.resume() and fine_tune.policy.decoder.fingerprint() == average
+    fine_tune.train(3)  # resumes from its own checkpoint.pt from now on: the iterate it trained, decoder unchanged
+    again = TrackingStage(load_train_config(None, cfg), library)
+    assert again.runner.resume() and again.runner.iteration == 3 and again.policy.decoder.fingerprint() == average
+    assert all(torch.equal(a, b) for a, b in zip(again.policy.encoder.state_dict().values(), fine_tune.policy.encoder.state_dict().values()))

@@ -39,6 +39,9 @@ class RunnerConfig:
     # A fine-tune's starting point, used when neither <out>/checkpoint.pt nor resume_from exists yet
     # (e.g. stage 1's resume point for the broad-library fine-tune): the same kind of file.
     init_from: str = ""
+    # Start from init_from's Polyak average (the weights an export with --weights average shipped, e.g. the
+    # shared decoder every later skill froze) instead of its last iterate; a resume is never affected.
+    init_from_average: bool = False
     device: str = "cpu"
     # Intra-op threads of torch while collecting: the simulator's own pool has the cores then,
     # and two torch threads competing with it made steps ~10x slower than one (measured, 2 cores).
@@ -130,6 +133,11 @@ class OnPolicyRunner:
             raise RuntimeError(f"{path}: cannot resume from this checkpoint ({exc})") from exc
         if self.check_resume is not None:
             self.check_resume(path, state.get("config", {}))
+        starting_fresh = path not in candidates[:-1]  # not <out>/checkpoint.pt or resume_from: the last candidate, init_from
+        if self.cfg.init_from_average and self.cfg.init_from and starting_fresh:
+            if "policy_average" not in state:
+                raise ValueError(f"{path}: runner.init_from_average is set but this checkpoint holds no policy average")
+            state = {**state, "policy": state["policy_average"]}
         self.alg.load_state_dict(state)
         if self.policy_average is not None:  # a checkpoint without one starts the average at its weights
             self.policy_average.load_state_dict(state.get("policy_average", self.alg.policy.state_dict()))

@@ -28,8 +28,9 @@ class TrackingPolicy(nn.Module):
         action = self.decoder(obs["proprioception"], latents)
         return action, torch.cat([latents[p] for p in self.decoder.part_names], dim=-1)
 
-    def update_normalizers(self, obs: Mapping[str, Tensor]) -> None:
-        self.decoder.proprio_norm.update(obs["proprioception"])
+    def update_normalizers(self, obs: Mapping[str, Tensor], decoder: bool = True) -> None:
+        if decoder:  # False: the decoder is frozen, its input statistics too
+            self.decoder.proprio_norm.update(obs["proprioception"])
         self.encoder.input_norm.update(self.encoder.inputs(obs))
 
 

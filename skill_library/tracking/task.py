@@ -44,6 +44,10 @@ class TrackingTaskConfig:
     # This share of the draws spread evenly over the library's datasets (uniformly within each), the rest by
     # failure rate: keeps the clips it already tracks practised while the failing ones dominate (0: off).
     dataset_share: float = 0.0
+    # This share of the draws goes to the clips whose tags.content is in focus_content (by failure rate among
+    # them), e.g. [sit] for a fine-tune that practises sitting on the library's chairs (0 or []: off).
+    focus_content: list[str] = field(default_factory=list)
+    focus_share: float = 0.0
     end_at_clip_end: bool = True  # truncate at the clip's last frame (False: keep stepping, e.g. to record one clip)
     reward: TrackingRewardConfig = field(default_factory=TrackingRewardConfig)
 
@@ -103,7 +107,14 @@ class TrackingTask:
         self.env = env
         datasets = sorted({e.dataset for e in self.library.entries})
         groups = torch.tensor([datasets.index(e.dataset) for e in self.library.entries])
-        self.sampler = FailureRateSampler(len(self.library), env.generator, groups=groups, group_share=self.cfg.dataset_share)
+        focus = None
+        if self.cfg.focus_share > 0:
+            focus = torch.tensor([e.tags.get("content") in self.cfg.focus_content for e in self.library.entries])
+            if not bool(focus.any()):
+                raise ValueError(f"task.focus_content {self.cfg.focus_content}: no clip of the library "
+                                 f"({self.library.folder}, {len(self.library)} clips) has that tags.content")
+        self.sampler = FailureRateSampler(len(self.library), env.generator, groups=groups, group_share=self.cfg.dataset_share,
+                                          focus=focus, focus_share=self.cfg.focus_share)
 
     @property
     def clip(self) -> Tensor:

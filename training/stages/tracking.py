@@ -64,6 +64,9 @@ class TrackingTrainConfig:
     algorithm: PPOConfig = field(default_factory=lambda: PPOConfig(policy_lr=5e-5, critic_lr=3e-4))
     runner: RunnerConfig = field(default_factory=RunnerConfig)
     warmstart: WarmStartConfig = field(default_factory=WarmStartConfig)
+    # Train the tracking encoder alone: the shared decoder's weights and normalizer stay as loaded, so its
+    # fingerprint, and every skill trained against it, stay valid (a better teacher without a new decoder).
+    freeze_decoder: bool = False
 
     def check(self) -> None:
         enc, dec = self.model.encoder, self.model.decoder
@@ -101,6 +104,8 @@ class TrackingStage:
         self.library = library
         self.env = make_tracking_env(library, cfg.env, cfg.task, seed=cfg.seed + 1000 * rank)
         self.policy = TrackingPolicy(TrackingEncoder(cfg.model.encoder), SharedDecoder(cfg.model.decoder))
+        if cfg.freeze_decoder:
+            self.policy.decoder.requires_grad_(False)  # Adam skips parameters without gradients
         sizes = self.env.observation_sizes
         self.critic = Critic(sum(sizes.values()), cfg.model.critic_hidden)
         self.generator = torch.Generator().manual_seed(cfg.seed + 17 * rank)
@@ -112,7 +117,7 @@ class TrackingStage:
     def _update_normalizers(self, batch) -> None:
         # Normalizer statistics move only between iterations: with a 0.055 rad action std, a
         # shift during collection would make the stored log-probabilities stale.
-        self.policy.update_normalizers(batch)
+        self.policy.update_normalizers(batch, decoder=not self.cfg.freeze_decoder)
         self.critic.update_normalizer(batch)
 
     def _check_same_networks(self, path: Path, saved: dict) -> None:
