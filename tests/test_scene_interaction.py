@@ -435,3 +435,41 @@ def test_eval_hsi_sits_on_random_chairs_by_default_and_replays_clips_with_replay
     assert len(rows["clips"]) == 2 and rows["extra"]["seed"] == 3 and rows["extra"]["chairs"] == 2
     replay = CliRunner().invoke(app, [*base, "--replay"], env={"COLUMNS": "200"})
     assert replay.exit_code == 0 and "scene interaction: success" in replay.output, replay.output
+
+
+def test_the_dagger_warm_start_learns_from_the_tracker_and_hands_its_encoder_to_ppo(library, tmp_path):
+    from hetskills_runtime.skills import load_skill
+    from training.stages.scene_interaction import SceneInteractionStage, load_hsi_config
+    from training.stages.scene_interaction_distill import SceneInteractionDistillStage, load_hsi_distill_config
+
+    skills = export_untrained_tracking(tmp_path / "skills")
+    tiny = {"env.num_envs": 2, "algorithm.steps_per_env": 4, "algorithm.minibatches": 2, "model.encoder": {**TINY_ENCODER},
+            "model.init_from": "", "skills": str(skills), "runner.out": str(tmp_path / "distill")}
+    stage = SceneInteractionDistillStage(load_hsi_distill_config("training/configs/hsi_distill_cpu.yaml", tiny), library)
+    assert not any(p.requires_grad for p in stage.policy.decoder.parameters())
+    before = [p.clone() for p in stage.policy.encoder.encoders.parameters()]
+    stats = stage.train(2)
+    assert stats["iteration"] == 2 and math.isfinite(stats["action_loss"])
+    assert not all(torch.equal(a, b) for a, b in zip(stage.policy.encoder.encoders.parameters(), before))
+    stage.export(tmp_path / "skills")
+    encoder, manifest = load_skill("scene_interaction", tmp_path / "skills")
+    assert manifest["training"]["algorithm"] == "dagger"
+
+    ppo_cfg = {**TINY, "model.encoder": {**TINY_ENCODER}, "skills": str(skills), "runner.out": str(tmp_path / "ppo"),
+               "runner.resume_from": "", "model.init_from": str(tmp_path / "skills"), "model.init_skill": "scene_interaction"}
+    ppo = SceneInteractionStage(load_hsi_config("training/configs/hsi_cpu.yaml", ppo_cfg), library)
+    assert all(torch.equal(a, b) for a, b in zip(ppo.policy.encoder.state_dict().values(), encoder.state_dict().values()))
+    with pytest.raises(ValueError, match="model.init_skill must be 'inbetweening' or 'scene_interaction', got 'tracking'"):
+        load_hsi_config("training/configs/hsi_cpu.yaml", {**ppo_cfg, "model.init_skill": "tracking"})
+
+
+def test_the_dagger_warm_start_refuses_a_teacher_over_another_decoder(library, tmp_path):
+    from training.stages.scene_interaction_distill import SceneInteractionDistillStage, load_hsi_distill_config
+
+    skills = export_untrained_tracking(tmp_path / "skills")
+    torch.manual_seed(11)
+    other = export_untrained_tracking(tmp_path / "other")
+    tiny = {"env.num_envs": 2, "model.encoder": {**TINY_ENCODER}, "model.init_from": "", "skills": str(skills),
+            "teacher": str(other), "runner.out": str(tmp_path / "distill")}
+    with pytest.raises(ValueError, match="teacher: the tracker of .*other runs another shared decoder"):
+        SceneInteractionDistillStage(load_hsi_distill_config("training/configs/hsi_distill_cpu.yaml", tiny), library)

@@ -42,9 +42,16 @@ from .tracking import DataConfig
 class SceneInteractionModelConfig:
     encoder: SceneInteractionEncoderConfig = field(default_factory=SceneInteractionEncoderConfig)
     critic_hidden: list[int] = field(default_factory=lambda: [512, 256])
-    # A skill folder with a trained `inbetweening` checkpoint (same decoder) to start a fresh run's encoder from;
-    # empty: a fresh encoder. Not read when the runner has a checkpoint to resume from.
+    # A skill folder with a trained checkpoint (same decoder) to start a fresh run's encoder from; empty: a fresh
+    # encoder. Not read when the runner has a checkpoint to resume from.
     init_from: str = ""
+    # Which skill of init_from: `inbetweening` (its goal widened by the seat, whose columns start at zero) or
+    # `scene_interaction` (e.g. the export of the DAgger warm start, training/stages/scene_interaction_distill.py).
+    init_skill: str = "inbetweening"
+
+    def __post_init__(self) -> None:
+        if self.init_skill not in ("inbetweening", "scene_interaction"):
+            raise ValueError(f"model.init_skill must be 'inbetweening' or 'scene_interaction', got {self.init_skill!r}")
 
 
 @dataclass
@@ -59,12 +66,23 @@ class SceneInteractionTrainConfig:
     runner: RunnerConfig = field(default_factory=lambda: RunnerConfig(out="runs/scene_interaction"))
 
 
+def check_encoder_fits(enc: SceneInteractionEncoderConfig, task: SceneInteractionTaskConfig, decoder) -> None:
+    """The encoder writes the decoder's latents and reads the history the task keeps."""
+    if (enc.num_parts, enc.latent_dim) != (decoder.config.num_parts, decoder.config.latent_dim):
+        raise ValueError(f"model.encoder has {enc.num_parts} parts x {enc.latent_dim}, "
+                         f"the shared decoder {decoder.config.num_parts} x {decoder.config.latent_dim}")
+    if (task.history_window, task.history_frames) != (enc.history_window, enc.history_frames):
+        raise ValueError("task.history_window/history_frames must match model.encoder's (the history the policy reads)")
+
+
 def load_hsi_config(path: str | Path | None, overrides: dict | None = None) -> SceneInteractionTrainConfig:
     return load_yaml_config(SceneInteractionTrainConfig, path, overrides)
 
 
 class SceneInteractionStage:
     """The env on the furniture clips, the policy (HSI encoder + frozen decoder), the critic, PPO, the runner."""
+
+    algorithm_name = "ppo"
 
     def __init__(self, cfg: SceneInteractionTrainConfig, library: MotionLibrary | None = None):
         from hetskills_runtime.skills import load_decoder
@@ -75,11 +93,7 @@ class SceneInteractionStage:
         torch.manual_seed(cfg.seed)
         decoder, decoder_manifest = load_decoder(cfg.skills or None, frozen=True)  # eval, requires_grad False
         self.decoder_fingerprint, enc = decoder_manifest["fingerprint"], cfg.model.encoder
-        if (enc.num_parts, enc.latent_dim) != (decoder.config.num_parts, decoder.config.latent_dim):
-            raise ValueError(f"model.encoder has {enc.num_parts} parts x {enc.latent_dim}, "
-                             f"the shared decoder {decoder.config.num_parts} x {decoder.config.latent_dim}")
-        if (cfg.task.history_window, cfg.task.history_frames) != (enc.history_window, enc.history_frames):
-            raise ValueError("task.history_window/history_frames must match model.encoder's (the history the policy reads)")
+        check_encoder_fits(enc, cfg.task, decoder)
         self.library = library if library is not None else _library(cfg)
         self.env = make_scene_interaction_env(self.library, cfg.env, cfg.task, seed=cfg.seed + 1000 * rank)
         self.policy = SceneInteractionPolicy(SceneInteractionEncoder(enc), decoder)
@@ -94,17 +108,22 @@ class SceneInteractionStage:
                                      self.generator, check_resume=self._check_decoder)
         resumable = [self.runner.checkpoint_path] + [Path(p) for p in (cfg.runner.resume_from, cfg.runner.init_from) if p]
         if cfg.model.init_from and not any(p.is_file() for p in resumable):  # a resume would replace the weights anyway
-            self._init_from_inbetweening(cfg.model.init_from, decoder_manifest)
+            self._init_encoder(cfg.model.init_from, decoder_manifest)
 
-    def _init_from_inbetweening(self, root: str, decoder_manifest: dict) -> None:
+    def _init_encoder(self, root: str, decoder_manifest: dict) -> None:
+        """The encoder from ``root``'s ``model.init_skill`` checkpoint (trained against the same decoder)."""
         from hetskills_runtime.skills import check_compatible, load_skill
 
-        inbetweening, manifest = load_skill("inbetweening", root, frozen=True)
+        name = self.cfg.model.init_skill
+        trained, manifest = load_skill(name, root, frozen=True)
         check_compatible(decoder_manifest, manifest)
-        if inbetweening.config.to_dict() != {**self.cfg.model.encoder.to_dict()}:
-            raise ValueError(f"model.init_from: {root}'s inbetweening encoder has config {inbetweening.config.to_dict()}, "
+        if trained.config.to_dict() != {**self.cfg.model.encoder.to_dict()}:
+            raise ValueError(f"model.init_from: {root}'s {name} encoder has config {trained.config.to_dict()}, "
                              f"model.encoder is {self.cfg.model.encoder.to_dict()}")
-        self.policy.encoder.load_inbetweening_weights(inbetweening.state_dict())
+        if name == "inbetweening":
+            self.policy.encoder.load_inbetweening_weights(trained.state_dict())
+        else:
+            self.policy.encoder.load_state_dict(trained.state_dict())
 
     def _update_normalizers(self, batch) -> None:
         self.policy.update_normalizers(batch)  # the encoder's; the frozen decoder's normalizer stays
@@ -122,7 +141,7 @@ class SceneInteractionStage:
         runner = self.runner
         encoder, folder = runner.exported_policy(weights).encoder, self.library.folder  # folder: None for a library built in memory
         training = {"iterations": runner.iteration, "weights": weights, "samples": runner.samples, "wall_time_s": round(runner.wall_time, 1),
-                    "machine": f"{platform.machine()} x{os.cpu_count()}", "algorithm": "ppo", "config": asdict(self.cfg)}
+                    "machine": f"{platform.machine()} x{os.cpu_count()}", "algorithm": self.algorithm_name, "config": asdict(self.cfg)}
         data = {"library": portable_path(folder) if folder is not None else None, "clips": len(self.library), "split": self.cfg.data.split}
         save_module(Path(root) / "scene_interaction", encoder, {
             "name": "scene_interaction", "kind": "skill", "condition": SceneInteractionEncoder.condition, "config": encoder.config.to_dict(),
