@@ -169,3 +169,9 @@ def test_init_from_average_starts_from_the_polyak_average_not_the_last_iterate(l
     again = TrackingStage(load_train_config(None, cfg), library)
     assert again.runner.resume() and again.runner.iteration == 3 and again.policy.decoder.fingerprint() == average
     assert all(torch.equal(a, b) for a, b in zip(again.policy.encoder.state_dict().values(), fine_tune.policy.encoder.state_dict().values()))
+
+
+def test_a_focus_on_content_the_library_lacks_is_refused_with_the_content_named(library, tmp_path):
+    cfg = {**TINY, "runner.out": str(tmp_path / "focus"), "task.focus_content": ["sit"], "task.focus_share": 0.5}
+    with pytest.raises(ValueError, match=r"task.focus_content \['sit'\]: no clip of the library .* has that tags.content"):
+        TrackingStage(load_train_config(None, cfg), library)
