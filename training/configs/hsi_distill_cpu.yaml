@@ -11,7 +11,7 @@ task:
   rsi_probability: 0.8
   future_frames: 2
   min_offset: 5
-  max_offset: 30
+  max_offset: 75  # 2.5 s: `hetskills eval hsi` and programs put the sit pose 2.5 s after the turn (in-betweening: 30)
   history_window: 30
   history_frames: 3
   termination_distance: 0.5
