@@ -2,6 +2,7 @@
 here, is registered, appears in the program schema, loads from its checkpoint, compiles and runs
 through the executor's one loop (and the batched env is unaware of it too)."""
 
+import re
 from dataclasses import asdict, dataclass, field
 from typing import Literal
 
@@ -65,7 +66,14 @@ class BalanceSkill(Skill):
     def encoder_class(self):
         return BalanceEncoder
 
+    def unit_problems(self, unit, encoder):
+        if unit.condition.lean < -0.2:  # stands for a checkpoint that cannot do what a unit asks (a strike style, ...)
+            return [(("condition", "lean"), "this checkpoint was not trained to lean back beyond 0.2 rad")]
+        return []
+
     def begin(self, unit, context):
+        if unit.condition.lean > 0.2:  # stands for a condition only the run's state can rule out
+            raise ValueError("a lean beyond 0.2 rad needs a wall to lean on")
         return torch.full((context.state.body_pos.shape[0], 1), unit.condition.lean)
 
     def goal(self, state, condition, t):
@@ -113,6 +121,35 @@ def test_a_bad_condition_of_the_new_skill_is_located(balance_registered, tmp_pat
     (tmp_path / "p.yaml").write_text(PROGRAM.replace("lean: 0.1", "lean: 0.9"))
     with pytest.raises(ValueError, match=r"p\.yaml:4:\d+ .*units\[0\]\.condition\.lean"):
         load_program(tmp_path / "p.yaml")
+
+
+def test_what_the_checkpoint_cannot_do_is_a_located_compile_problem(balance_registered, tmp_path):
+    from hetskills_runtime.program.compile import CompileError, runnable_problems
+
+    (tmp_path / "p.yaml").write_text(PROGRAM.replace("lean: 0.1", "lean: -0.25"))
+    program = load_program(tmp_path / "p.yaml")
+    problems, _ = runnable_problems(program, skills_root=balance_registered)
+    assert len(problems) == 1 and re.match(r".*p\.yaml:4:\d+ units\[0\]\.condition\.lean: this checkpoint was not trained", problems[0])
+    with pytest.raises(CompileError, match="lean back"):
+        compile_program(program, skills_root=balance_registered)
+
+
+def test_a_unit_that_cannot_begin_stops_the_program_and_keeps_what_ran(balance_registered, tmp_path):
+    two = PROGRAM + """  - skill: balance
+    name: lean_far
+    condition: {lean: 0.25}
+    terminate: {kind: duration, seconds: 0.2}
+  - skill: balance
+    terminate: {kind: duration, seconds: 0.2}
+"""
+    (tmp_path / "p.yaml").write_text(two)
+    executor = ProgramExecutor(compile_program(load_program(tmp_path / "p.yaml"), skills_root=balance_registered), episodes=2,
+                               end_on_fall=False)
+    outcomes = executor.run()
+    assert [(o.index, o.success) for o in outcomes] == [(0, True), (0, True), (1, False), (1, False), (2, False), (2, False)]
+    assert outcomes[2].ended_by == "could not start: units[1] (lean_far): a lean beyond 0.2 rad needs a wall to lean on"
+    assert outcomes[4].ended_by == "not run (stopped earlier)"
+    assert executor.start_error == "units[1] (lean_far): a lean beyond 0.2 rad needs a wall to lean on"
 
 
 def test_unregistered_it_is_an_unknown_skill(tmp_path):

@@ -200,8 +200,12 @@ def test_a_unit_of_the_other_style_is_refused_by_name(trained):
     skill = StrikeSkill()
     encoder, _ = load_module(trained.root / "strike", lambda m: skill.build_encoder(m["config"]))
     scene = Scene(objects=[StrikeTarget(name="target", position=(2.0, 0.0, 0.0))])
-    with pytest.raises(ValueError, match=r"style 'push' but the strike checkpoint was trained for style 'kick'"):
+    with pytest.raises(ValueError, match=r"asks for a 'push' strike but the strike checkpoint was trained for 'kick'"):
         skill.begin(strike_unit("push"), SimpleNamespace(state=strike_state(1), scene=scene, encoder=encoder))
+    # ... and found before anything runs (hetskills validate, exec's compile step), at the unit's field
+    (problem,) = skill.unit_problems(strike_unit("push"), encoder)
+    assert problem[0] == ("condition", "style") and "strike_push_cpu.yaml, or ask for style: kick" in problem[1]
+    assert skill.unit_problems(strike_unit("kick"), encoder) == []
 
 
 PROGRAM = """\

@@ -230,9 +230,14 @@ def exec_program(
     for table in report_table(report):
         if table is not None:
             console.print(table)
+    if executor.start_error is not None:
+        report["stopped"] = executor.start_error
     (out / "results.json").write_text(json.dumps(report, indent=1))
     console.print(f"results: {out / 'results.json'}", highlight=False)
     console.print(f"recording: {mcap_path}", highlight=False)
+    if executor.start_error is not None:
+        err_console.print(f"{program_file}: stopped: {executor.start_error}", markup=False, highlight=False, soft_wrap=True)
+        raise typer.Exit(1)
     if video:
         from ..record.replay import render_grid, render_recording
 

@@ -152,10 +152,24 @@ def clip_problems(program: Program, library_dir: Path | None = None) -> tuple[li
     return problems, clip_ids
 
 
+def unit_problems(program: Program, checkpoints: Checkpoints) -> list[str]:
+    """What each skill says its loaded checkpoint cannot do of a unit (``Skill.unit_problems``, e.g. a strike style
+    it was not trained for), located at the unit's field."""
+    from ..skills import get
+
+    problems = []
+    for i, unit in enumerate(program.units):
+        if unit.skill not in checkpoints:
+            continue
+        for path, message in get(unit.skill).unit_problems(unit, checkpoints[unit.skill][0]):
+            problems.append(f"{_at(program, ('units', i, *path))}: {message}")
+    return problems
+
+
 def _check(program: Program, skills_root: Path | None, library_dir: Path | None) -> tuple[list[str], list[str], Checkpoints]:
     checkpoints, problems = load_checkpoints(program, skills_root)
     more, clip_ids = clip_problems(program, library_dir)
-    return problems + more, clip_ids, checkpoints
+    return problems + unit_problems(program, checkpoints) + more, clip_ids, checkpoints
 
 
 def runnable_problems(program: Program, *, skills_root: Path | None = None, library_dir: Path | None = None) -> tuple[list[str], list[str]]:

@@ -96,12 +96,17 @@ def _yaw_quat(yaw: Tensor) -> Tensor:
     return R.quat_from_axis_and_angle(axis, yaw)
 
 
+class UnitStartError(ValueError):
+    """A unit's condition could not be resolved when it began (named by its index and name)."""
+
+
 class ProgramExecutor:
     def __init__(self, plan: ExecutionPlan, *, episodes: int = 1, seed: int = 0, backend: str = "mujoco",
                  recorder=None, max_unit_seconds: float = 60.0, progress=None, end_on_fall: bool = True,
                  jitter: float = 0.0, jitter_yaw: float = 5.0):
         self.plan = plan
         self.program = plan.program
+        self.start_error: str | None = None  # set when a unit could not begin and the program stopped there
         self.episodes = episodes
         self.seed = seed
         self.recorder = recorder
@@ -260,7 +265,11 @@ class ProgramExecutor:
                     rows = torch.tensor([row[int(e)] for e in todo])
                     again = (self._start_state[0].select(rows), self._start_state[1][rows])
                 started = self.time
-                ended_by, success, seconds, judged = self._run_unit(index, unit, todo, again, keep_start=attempt == 1 and retries > 0)
+                try:
+                    ended_by, success, seconds, judged = self._run_unit(index, unit, todo, again, keep_start=attempt == 1 and retries > 0)
+                except UnitStartError as exc:  # a condition this run cannot resolve: the units done so far stay reported
+                    self.start_error = str(exc)
+                    return outcomes + self._not_started(index, f"could not start: {exc}")
                 for k, env in enumerate(todo.tolist()):
                     verdict = judged[k] if judged is not None else None
                     logs[env].append({"attempt": attempt, "ended_by": ended_by[k], "success": bool(success[k]),
@@ -292,6 +301,12 @@ class ProgramExecutor:
                                                 self.time, self.time, "not run"))
         return outcomes
 
+    def _not_started(self, first: int, reason: str) -> list[UnitOutcome]:
+        """Outcomes of units ``first``.. for every episode when the program stops before them."""
+        return [UnitOutcome(i, unit.name or f"{i}:{unit.skill}", unit.skill, env, reason if i == first else "not run (stopped earlier)",
+                            False, 0.0, 0, self.time, self.time, "not run")
+                for i, unit in enumerate(self.program.units) if i >= first for env in range(self.episodes)]
+
     def _run_unit(self, index: int, unit, env_ids: Tensor, restart=None,
                   keep_start: bool = False) -> tuple[list[str], Tensor, Tensor, list | None]:
         """One unit in episodes ``env_ids``: the one control loop of every skill (``restart``: ``start`` of :meth:`_initialize`;
@@ -315,7 +330,10 @@ class ProgramExecutor:
         context = UnitContext(_Rows(readout, pick), self.library, self.program.scene,
                               unit.initialization.starts_from_previous, program_time, self.dt, encoder, self.plan.library_dir,
                               self.program.source_path.parent if self.program.source_path is not None else None)
-        condition = skill.begin(unit, context)
+        try:
+            condition = skill.begin(unit, context)
+        except ValueError as exc:
+            raise UnitStartError(f"units[{index}] ({unit.name or unit.skill}): {exc}") from exc
         evaluator = TerminateEvaluator(unit.terminate, self.program.scene, n)
         start_objects = {k: readout.object_pos[env_ids, j].clone() for j, k in enumerate(self.object_names)}
         start_rotations = {k: readout.object_rot[env_ids, j].clone() for j, k in enumerate(self.object_names)}

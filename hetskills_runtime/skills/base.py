@@ -77,6 +77,12 @@ class Skill(ABC):
     @abstractmethod
     def status(self, state: Any, condition: Any, t: float) -> UnitStatus: ...
 
+    def unit_problems(self, unit: Any, encoder: nn.Module) -> list[tuple[tuple, str]]:
+        """Optional: why ``unit`` cannot run with this loaded checkpoint's ``encoder``, found before anything is simulated
+        (``hetskills validate`` and the compile step of ``exec`` report them): (field path within the unit, e.g.
+        ``("condition", "style")``, message) pairs; none by default."""
+        return []
+
     def judge(self, unit: Any, body_pos: Tensor, dt: float, lengths: Tensor) -> list[dict | None] | None:
         """Optional: a verdict on how well one attempt of ``unit`` did what it asked, beyond surviving it.
 

@@ -68,18 +68,26 @@ class StrikeSkill(Skill):
     def encoder_class(self):
         return StrikeEncoder
 
+    def unit_problems(self, unit: StrikeUnit, encoder) -> list[tuple[tuple, str]]:
+        style, problems = unit.condition.style, []
+        trained = getattr(encoder.config, "style", "") or "unknown"
+        if trained != style:
+            problems.append((("condition", "style"), f"the unit asks for a {style!r} strike but the strike checkpoint was trained "
+                             f"for {trained!r}; train and export one with training/configs/strike_{style}_cpu.yaml, or ask for "
+                             f"style: {trained}"))
+        if encoder.config.task_dim != TASK_DIM:
+            problems.append((("condition",), f"the strike encoder reads {encoder.config.task_dim} task values, the skill gives {TASK_DIM}"))
+        return problems
+
     def begin(self, unit: StrikeUnit, context) -> StrikeSchedule:
         cond, state, scene = unit.condition, context.state, context.scene
         if cond.style not in STRIKE_STYLES:
             raise ValueError(f"strike: style {cond.style!r} is not one of {', '.join(STRIKE_STYLES)}")
         encoder = context.encoder
         if encoder is not None:
-            trained = getattr(encoder.config, "style", "") or "unknown"
-            if trained != cond.style:
-                raise ValueError(f"strike: the unit asks for style {cond.style!r} but the strike checkpoint was trained for style "
-                                 f"{trained!r}; export a strike checkpoint trained with training/configs/strike_{cond.style}_cpu.yaml")
-            if encoder.config.task_dim != TASK_DIM:
-                raise ValueError(f"the strike encoder reads {encoder.config.task_dim} task values, the skill gives {TASK_DIM}")
+            problems = self.unit_problems(unit, encoder)
+            if problems:
+                raise ValueError(f"strike: {problems[0][1]}")
         if scene is None:
             raise ValueError(f"strike needs the program scene's strike target {cond.target!r}")
         obj = scene.object(cond.target)
