@@ -361,6 +361,22 @@ def test_a_drawn_seat_height_lifts_the_chair_and_the_seated_reference_only():
     env.close()
 
 
+def test_stand_up_starts_begin_seated_shortly_before_the_clip_stands():
+    from skill_library.scene_interaction.task import stand_up_frames
+
+    assert stand_up_frames(np.array([0, 1, 1, 0, 0, 1, 1], bool)) == [3]  # a seated run at the clip's end: no stand-up
+    lib = up_library()  # seated frames 10-39: it stands up at frame 40
+    cfg = SceneInteractionTaskConfig(stand_up_start_probability=1.0, stand_up_start_seconds=0.5, rsi_probability=0.0)
+    env = make_scene_interaction_env(lib, EnvConfig(num_envs=64), cfg)
+    env.reset()
+    frames = (env.time * 30).round()
+    assert bool(((frames >= 25) & (frames <= 40)).all()) and len(frames.unique()) > 5  # within 0.5 s (15 frames) before
+    assert SceneInteractionTaskConfig().stand_up_start_probability == 0.0  # off unless asked: RSI as before
+    env.close()
+    with pytest.raises(ValueError, match="stand_up_start_probability must be in"):
+        SceneInteractionTaskConfig(stand_up_start_probability=1.5)
+
+
 def test_the_skills_goal_in_a_program_equals_the_tasks_for_the_same_chair(library):
     from skill_library.inbetweening.task import _proprio
     from skill_library.scene_interaction.skill import SceneInteractionSkill, SeatSchedule, surface

@@ -35,6 +35,8 @@ like some clip's; only the chair's height relative to the clip's motion is new, 
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -67,9 +69,17 @@ class SceneInteractionTaskConfig(InbetweeningTaskConfig):
     seat_height_range: list[float] = field(default_factory=lambda: [0.40, 0.55])  # m, seat top above the floor
     random_seat_probability: float = 0.8  # chair episodes with a drawn seat height (the rest: the clip's)
     seat_ramp_seconds: float = 0.5  # the reference's lift ramps to 0 over this long before / after the seated frames
+    # Episodes started seated, shortly before the clip stands up (the end of a seated run with standing after it), up to
+    # stand_up_start_seconds before it, instead of a uniform frame: where the sit evaluation's students fail.
+    stand_up_start_probability: float = 0.0
+    stand_up_start_seconds: float = 1.5
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if not 0 <= self.stand_up_start_probability <= 1:
+            raise ValueError(f"stand_up_start_probability must be in [0, 1], got {self.stand_up_start_probability}")
+        if self.stand_up_start_seconds < 0:
+            raise ValueError(f"stand_up_start_seconds must be >= 0, got {self.stand_up_start_seconds}")
         low, high = self.seat_height_range
         if not 0 < low <= high:
             raise ValueError(f"seat_height_range must be 0 < low <= high, got {self.seat_height_range}")
@@ -102,6 +112,13 @@ def seated_weight(seated: np.ndarray, ramp_frames: float) -> np.ndarray:
     k = np.clip(np.searchsorted(where, frames), 1, len(where)) - 1
     nearest = np.minimum(np.abs(frames - where[k]), np.abs(frames - where[np.minimum(k + 1, len(where) - 1)]))
     return np.clip(1.0 - nearest / max(ramp_frames, 1e-9), 0.0, 1.0)
+
+
+def stand_up_frames(seated: np.ndarray) -> list[int]:
+    """The frames at which a clip stands up: the first frame after each run of ``seated`` frames that is not the clip's end."""
+    seated = np.asarray(seated, dtype=bool)
+    edges = np.flatnonzero(seated[:-1] & ~seated[1:]) + 1
+    return [int(f) for f in edges]
 
 
 def lifted(state: MotionState, dz: Tensor, dz_rate: Tensor | None = None) -> MotionState:
@@ -138,6 +155,7 @@ class SceneInteractionTask(InbetweeningTask):
             if m is not None and self.chair_clip[c]:
                 table[c, :len(m)] = seated_weight(m, self.cfg.seat_ramp_seconds * float(library.fps[c]))
         self.weights = torch.from_numpy(table)
+        self.stand_ups = [stand_up_frames(m) if m is not None and self.chair_clip[c] else [] for c, m in enumerate(masks)]
         self._starting: Tensor | None = None
 
     def observation_sizes(self) -> dict[str, int]:
@@ -178,6 +196,22 @@ class SceneInteractionTask(InbetweeningTask):
         delta = torch.where(chosen & self.chair_clip[clips], drawn - base[:, 2], torch.zeros(n))
         self.seat_delta[ids] = delta
         self.seat[ids] = base + torch.stack([torch.zeros(n), torch.zeros(n), delta, torch.zeros(n)], -1)
+
+    def _start_times(self, clips: Tensor) -> Tensor:
+        times = super()._start_times(clips)
+        cfg, gen = self.cfg, self.env.generator
+        if cfg.stand_up_start_probability <= 0:  # no draws: the episodes of a run without it stay as they were
+            return times
+        n = len(clips)
+        chosen = torch.rand(n, generator=gen) < cfg.stand_up_start_probability
+        which, back = torch.rand(n, generator=gen, dtype=torch.float64), torch.rand(n, generator=gen, dtype=torch.float64)
+        for k in chosen.nonzero().flatten().tolist():
+            ends = self.stand_ups[int(clips[k])]
+            if ends:
+                fps = float(self.library.fps[clips[k]])
+                end = ends[min(int(which[k] * len(ends)), len(ends) - 1)]
+                times[k] = max(end - math.floor(float(back[k]) * cfg.stand_up_start_seconds * fps), 0) / fps
+        return times
 
     def _references(self, clips: Tensor, times: Tensor) -> list[MotionState]:
         refs = super()._references(clips, times)

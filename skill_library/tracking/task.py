@@ -125,15 +125,7 @@ class TrackingTask:
         env, options = self.env, options or {}
         clips = self.sampler.sample(len(ids)) if "clip" not in options else torch.as_tensor(options["clip"], dtype=torch.long)
         times = options.get("time")
-        if times is None:
-            span = (self.library.durations[clips] - self.cfg.future_frames * env.dt).clamp_min(0.0)
-            rsi = torch.rand(len(ids), generator=env.generator) < self.cfg.rsi_probability
-            # On the clip's frame grid: with the control rate a multiple of the clip rate, every
-            # later reference query also lands on a stored frame (no interpolation).
-            fps = self.library.fps[clips].double()
-            start_frame = (torch.rand(len(ids), generator=env.generator, dtype=torch.float64) * span.double() * fps).floor()
-            times = torch.where(rsi, start_frame / fps, torch.zeros(len(ids), dtype=torch.float64))
-        times = torch.as_tensor(times, dtype=torch.float64)
+        times = self._start_times(clips) if times is None else torch.as_tensor(times, dtype=torch.float64)
         fresh = self._references(clips, times)
         self.refs = restart_references(self.refs, fresh, ids, env.num_envs)
         place_furniture(self.furniture, env, ids, clips)
@@ -141,6 +133,17 @@ class TrackingTask:
 
     def reference(self, ahead: int = 0) -> MotionState:
         return self.library.state(self.clip, self.env.time + ahead * self.env.dt)
+
+    def _start_times(self, clips: Tensor) -> Tensor:
+        """(n,) float64 s: reference state init, a uniform frame of each clip with probability ``rsi_probability``, else 0."""
+        env = self.env
+        span = (self.library.durations[clips] - self.cfg.future_frames * env.dt).clamp_min(0.0)
+        rsi = torch.rand(len(clips), generator=env.generator) < self.cfg.rsi_probability
+        # On the clip's frame grid: with the control rate a multiple of the clip rate, every
+        # later reference query also lands on a stored frame (no interpolation).
+        fps = self.library.fps[clips].double()
+        start_frame = (torch.rand(len(clips), generator=env.generator, dtype=torch.float64) * span.double() * fps).floor()
+        return torch.where(rsi, start_frame / fps, torch.zeros(len(clips), dtype=torch.float64))
 
     def _references(self, clips: Tensor, times: Tensor) -> list[MotionState]:
         """Reference states at ``times + k dt`` for k = 0..K, in one library query."""
