@@ -210,6 +210,8 @@ def test_a_scene_interaction_unit_sits_on_the_programs_chair_in_the_executor(hsi
     outcomes = executor.run()
     assert [o.ended_by for o in outcomes] == ["schedule_complete"] * 2
     assert outcomes[0].seconds == pytest.approx(0.7, abs=0.04)
+    # the sit rule's verdict on each episode (an untrained skill in a 0.7 s schedule: not seated for a second)
+    assert [set(o.judged) for o in outcomes] == [{"sat", "stood", "seated_s"}] * 2 and outcomes[0].judged["sat"] == 0.0
     skill, unit = get("scene_interaction"), plan.program.units[0]
     state = executor.sim.readout()
     context = UnitContext(state, executor.library, plan.program.scene, False, 0.0, executor.dt, encoder)
@@ -393,6 +395,27 @@ def test_the_skills_goal_in_a_program_equals_the_tasks_for_the_same_chair(librar
     torch.testing.assert_close(goal, obs["goal"][1:])
     torch.testing.assert_close(goal, scene_goal(state, rows(task.keys[0], one), task.offset()[one], task.seat[one]))
     env.close()
+
+
+def test_the_skill_judges_an_attempt_by_the_sit_rule_at_its_rest_point():
+    from types import SimpleNamespace
+
+    from hetskills_runtime.skills import get
+
+    skill, dt = get("scene_interaction"), 1 / 30
+    unit = SimpleNamespace()
+    skill._rest_points[id(unit)] = (torch.tensor([[1.0, 2.0], [1.0, 2.0]]), 0.45)
+    body = torch.zeros(90, 2, 24, 3)
+    body[:, :, 0, :2] = torch.tensor([1.05, 2.0])  # 5 cm from the rest point
+    body[:, :, 0, 2] = 0.6
+    body[:20, 0, 0] = body[70:, 0, 0] = torch.tensor([1.5, 2.0, 0.95])  # episode 0: sits frames 20-69 (1.67 s), then stands in front
+    body[:, 1, 0, 0] = 1.3  # episode 1: 30 cm off the rest point throughout
+    (a, b) = skill.judge(unit, body, dt, torch.tensor([90, 90]))
+    assert (a["sat"], a["stood"], b["sat"], b["stood"]) == (1.0, 1.0, 0.0, 0.0) and a["seated_s"] == pytest.approx(50 * dt, abs=1e-3)
+    (short,) = skill.judge(unit, body[:, :1], dt, torch.tensor([50]))  # the rows after an episode's end are not its own
+    assert (short["sat"], short["stood"]) == (1.0, 0.0)
+    skill._rest_points[id(unit)] = None  # a schedule without a sit pose
+    assert skill.judge(unit, body, dt, torch.tensor([90, 90])) is None
 
 
 def test_the_sit_rule_needs_a_second_on_the_seat_then_standing_without_a_fall():

@@ -14,7 +14,9 @@ episode) into:
   ``text_r5`` (share of the episodes whose prompt ranked <= 1 / <= 5), ``text_candidates`` (32: the
   prompt and 31 distractors), ``text_cosine`` (mean motion-prompt cosine), ``text_prompt``,
   ``text_scored`` (share of the judged episodes that got a rank; the others ran too short, the
-  reason in ``text_unscored``); the rank means and shares are over the ranked episodes;
+  reason in ``text_unscored``); the rank means and shares are over the ranked episodes. A
+  ``scene_interaction`` unit's verdict is the sit evaluation's rule (``hetskills eval hsi``): ``sat`` (share
+  of the episodes whose pelvis rested on the seat for 1 s), ``stood`` (and then stood up), ``seated_s``;
 - ``handoffs``: per unit boundary i -> i+1, among the episodes whose unit i succeeded and that ran
   unit i+1, how many had unit i+1's first attempt fail within ``window`` seconds of the switch (a
   fall, losing the condition, a timeout predicate or a simulation fault), with the reasons;
@@ -118,6 +120,13 @@ def text_match_cell(judged: dict | None) -> str:
     return cell + (f" ({scored:.0%} scored)" if scored < 1 else "")
 
 
+def sitting_cell(judged: dict | None) -> str:
+    """A scene-interaction unit's sit verdicts for the table: "sat 40%, stood up 10% (of 28)", "-" without them."""
+    if not judged or "sat" not in judged:
+        return "-"
+    return f"sat {judged['sat']:.0%}, stood up {judged['stood']:.0%} (of {judged['episodes']})"
+
+
 def _row(o) -> dict:
     d = asdict(o)
     for key in ("seconds", "started_s", "ended_s"):
@@ -133,7 +142,9 @@ def report_table(report: dict):
     units = Table(title=f"{report['program']}: {k} episode(s), {report['completed_episodes']}/{k} "
                         f"({report['completed_all']:.0%}) completed every unit")
     text = any(u.get("judged") and ("text_r1" in u["judged"] or "text_unscored" in u["judged"]) for u in report["units"])
-    for col in ("unit", "skill", "success", "mean s", "failures (count)", "on failure") + (("text match R@1 / R@5",) if text else ()):
+    sit = any(u.get("judged") and "sat" in u["judged"] for u in report["units"])
+    for col in ("unit", "skill", "success", "mean s", "failures (count)", "on failure") + (("text match R@1 / R@5",) if text else ()) \
+            + (("sat / stood up",) if sit else ()):
         units.add_column(col)
     for u in report["units"]:
         fails = ", ".join(f"{r}: {c}" for r, c in u["failures"].items()) or "-"
@@ -141,7 +152,8 @@ def report_table(report: dict):
         on_failure = u["on_failure"] if isinstance(u["on_failure"], str) else f"retry {u['on_failure']['retry']}"
         mean = "-" if u["mean_seconds"] is None else f"{u['mean_seconds']:.2f}"
         units.add_row(str(u["name"]), u["skill"], f"{u['succeeded']}/{k} ({u['success_rate']:.0%})", mean, fails,
-                      on_failure + (f" ({policy})" if policy else ""), *((text_match_cell(u.get("judged")),) if text else ()))
+                      on_failure + (f" ({policy})" if policy else ""), *((text_match_cell(u.get("judged")),) if text else ()),
+                      *((sitting_cell(u.get("judged")),) if sit else ()))
     if not report["handoffs"]:
         return units, None
     hand = Table(title=f"handoffs: next unit failed within {report['handoffs'][0]['window_s']:g} s of the switch")

@@ -109,6 +109,7 @@ class SceneInteractionSkill(InbetweeningSkill):
 
     def __init__(self):
         self._clips: dict[tuple, tuple[MotionLibrary, int]] = {}  # (folder, clip or kind) -> (library, index)
+        self._rest_points: dict[int, tuple[Tensor, float] | None] = {}  # id(unit) -> the last begin's (rest xy (n, 2), seat top)
 
     def encoder_class(self):
         return SceneInteractionEncoder
@@ -198,7 +199,27 @@ class SceneInteractionSkill(InbetweeningSkill):
         history = StateHistory(n, PROPRIO_DIM, cfg.history_window, cfg.history_frames)
         history.fill_constant(torch.arange(n), now)
         seat = torch.tensor(surface(obj), dtype=torch.float32).expand(n, 4).clone()
+        sit = next((i for i, t in enumerate(unit.condition.schedule) if t.pose == "sit"), None)
+        # What judge() needs of this attempt: the rest point (the first sit target's pelvis) and the seat top.
+        self._rest_points[id(unit)] = None if sit is None else (keys[sit].root_pos[:, :2].clone(), float(seat[0, 2]))
         return SeatSchedule(keys, times, history, now, context.dt, seat=seat)
+
+    def judge(self, unit: SceneInteractionUnit, body_pos: Tensor, dt: float, lengths: Tensor) -> list[dict | None] | None:
+        """The sit evaluation's rule on each episode of the attempt (:func:`.sitting.sitting_success`): ``sat`` (1: the
+        pelvis within 10 cm of the rest point, above the seat, for 1 s), ``stood`` (1: afterwards back up 0.25 m above the
+        seat), ``seated_s`` (the longest on-seat run); None for a schedule without a ``sit`` pose."""
+        from .sitting import sitting_success
+
+        rest = self._rest_points.get(id(unit))
+        if rest is None:
+            return None
+        point, top = rest
+        verdicts: list[dict | None] = []
+        for k in range(body_pos.shape[1]):
+            pelvis = body_pos[:int(lengths[k]), k, 0].double()
+            rule = sitting_success((pelvis[:, :2] - point[k].double()).norm(dim=-1).numpy(), pelvis[:, 2].numpy(), top, dt)
+            verdicts.append({"sat": float(rule["sat"]), "stood": float(rule["stood"]), "seated_s": round(rule["seated_seconds"], 4)})
+        return verdicts
 
     def goal(self, state, condition: SeatSchedule, t: float) -> dict[str, Tensor]:
         """The in-betweening skill's inputs, the goal widened by the seat (:func:`.goal.scene_goal`'s 439 layout)."""
