@@ -10,8 +10,11 @@ import torch
 
 
 def weighted_mean(values: list[float], weights: list[int]) -> float:
-    total = sum(weights)
-    return sum(v * w for v, w in zip(values, weights)) / total if total else float("nan")
+    """The mean of ``values`` weighted by ``weights``; an entry of weight 0 (its value may be NaN: a clip with no
+    frames to measure) counts for nothing; NaN when every weight is 0."""
+    pairs = [(v, w) for v, w in zip(values, weights) if w]
+    total = sum(w for _, w in pairs)
+    return sum(v * w for v, w in pairs) / total if total else float("nan")
 
 
 def json_number(x):

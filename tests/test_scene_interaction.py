@@ -397,6 +397,16 @@ def test_the_skills_goal_in_a_program_equals_the_tasks_for_the_same_chair(librar
     env.close()
 
 
+def test_the_interaction_share_leaves_out_clips_with_no_interaction_frames():
+    from skill_library.evaluation import weighted_mean
+    from skill_library.scene_interaction.eval import InteractionClipResult, InteractionEval
+
+    assert weighted_mean([float("nan"), 0.5, 1.0], [0, 2, 2]) == 0.75 and math.isnan(weighted_mean([float("nan")], [0]))
+    clips = [InteractionClipResult("stands", 30, "sit", False, 0, float("nan"), 1, 100.0, 50.0),
+             InteractionClipResult("sits", 30, "sit", True, 20, 0.9, 1, 100.0, 50.0)]
+    assert InteractionEval(clips, 1.0, {}).interaction_share == pytest.approx(0.9)
+
+
 def test_the_skill_judges_an_attempt_by_the_sit_rule_at_its_rest_point():
     from types import SimpleNamespace
 
@@ -474,6 +484,11 @@ def test_eval_hsi_sits_on_random_chairs_by_default_and_replays_clips_with_replay
     assert len(rows["clips"]) == 2 and rows["extra"]["seed"] == 3 and rows["extra"]["chairs"] == 2
     replay = CliRunner().invoke(app, [*base, "--replay"], env={"COLUMNS": "200"})
     assert replay.exit_code == 0 and "scene interaction: success" in replay.output, replay.output
+    # --record: the sit evaluation is metrics.<split>, the replay metrics.replay_<split>; neither overwrites the other
+    for extra in (["--chairs", "2"], ["--replay"]):
+        assert CliRunner().invoke(app, [*base, *extra, "--record"], env={"COLUMNS": "200"}).exit_code == 0
+    metrics = json.loads((hsi_registered / "scene_interaction.json").read_text())["metrics"]
+    assert "sat_rate" in metrics["train"] and "interaction_share" in metrics["replay_train"]
 
 
 def test_the_dagger_warm_start_learns_from_the_tracker_and_hands_its_encoder_to_ppo(library, tmp_path):

@@ -49,8 +49,9 @@ def _library(library: Optional[Path], split: str | None = None, clip_ids: list[s
 
 
 def _evaluate(skill: str, function: str, what: str, split: str, skills: Optional[Path], library: Optional[Path], num_envs: int,
-              json_out: Optional[Path], record: bool, **options) -> None:
-    """Run ``<skill's evaluation>.<function>(policy, library, num_envs=, **options)`` on a split; print, write and record its result."""
+              json_out: Optional[Path], record: bool, record_prefix: str = "", **options) -> None:
+    """Run ``<skill's evaluation>.<function>(policy, library, num_envs=, **options)`` on a split; print, write and record its result
+    (``metrics.<record_prefix><split>``)."""
     import json
 
     evaluation, policy = _evaluation_and_policy(skill, skills)
@@ -75,8 +76,8 @@ def _evaluate(skill: str, function: str, what: str, split: str, skills: Optional
         summary = {**result.to_dict(), "successes": ok, "clips": len(result.clips),  # the per-clip rows stay in --json
                    "library": portable_path(lib.folder), "machine": f"{platform.machine()} x{os.cpu_count()}",
                    "evaluated": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
-        record_metrics(root / skill, split, summary)
-        console.print(f"recorded metrics.{split} in {root / (skill + '.json')}", highlight=False)
+        record_metrics(root / skill, record_prefix + split, summary)
+        console.print(f"recorded metrics.{record_prefix}{split} in {root / (skill + '.json')}", highlight=False)
 
 
 SplitOption = typer.Option("test", "--split", help="train or test")
@@ -115,7 +116,7 @@ def eval_hsi(split: str = SplitOption, skills: Optional[Path] = SkillsOption, li
     or couch, its furniture in place, to its keyframes (sat / lay with the pelvis within 10 cm of the reference's)."""
     if replay:
         _evaluate("scene_interaction", "evaluate_scene_interaction", "playing the furniture clips of {n} {split} clips", split, skills,
-                  library, num_envs, json_out, record)
+                  library, num_envs, json_out, record, record_prefix="replay_")  # metrics.<split> is the sit evaluation's
         return
     _evaluate("scene_interaction", "evaluate_sitting", f"sitting down on {chairs} random chairs (poses from the {{split}} split's "
               "{n} clips) and standing up", split, skills, library, num_envs, json_out, record, chairs=chairs, seed=seed)
