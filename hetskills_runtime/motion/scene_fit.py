@@ -98,10 +98,10 @@ def _seat_contact_height(d: mujoco.MjData, m: mujoco.MjModel, geom: int, thigh: 
     return float(near[2] - m.geom_size[geom][0])
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, end) of each run of True."""
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
+    edges = np.diff(np.concatenate([[0], np.asarray(mask, dtype=np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
 
 
 def _heading(root_rot: np.ndarray) -> np.ndarray:
@@ -125,7 +125,7 @@ def seated_runs(clip: MotionClip, cfg: ChairFitConfig | None = None) -> list[tup
         return []
     speed = _pelvis_speed(clip)
     mask = (z < z.min() + cfg.seated_margin) & (speed < cfg.seated_speed)
-    return [(a, b) for a, b in _runs(mask) if (b - a) / clip.fps >= cfg.min_seated_seconds]
+    return [(a, b) for a, b in true_runs(mask) if (b - a) / clip.fps >= cfg.min_seated_seconds]
 
 
 @dataclass(frozen=True)
@@ -146,7 +146,7 @@ def lying_frames(clip: MotionClip, cfg: CouchFitConfig | None = None, body_pos: 
     speed = _pelvis_speed(clip)
     mask = (pos[:, 0, 2] < cfg.lying_pelvis) & (pos[:, head, 2] < cfg.lying_head) & (speed < cfg.lying_speed)
     keep = np.zeros_like(mask)
-    for a, b in _runs(mask):
+    for a, b in true_runs(mask):
         if (b - a) / clip.fps >= cfg.min_lying_seconds:
             keep[a:b] = True
     return keep

@@ -40,6 +40,7 @@ from torch import Tensor
 
 from hetskills_runtime.env.batched import BatchedEnv, EnvConfig
 from hetskills_runtime.env.task import EpisodeStart, NoEpisodeMemory, TaskStep
+from hetskills_runtime.motion.scene_fit import true_runs
 from hetskills_runtime.motion.library import MotionLibrary, MotionState
 from hetskills_runtime.program.executor import FALL_HEIGHT
 from hetskills_runtime.sim.backend import reference_to_sim_state
@@ -53,7 +54,7 @@ from skill_library.tracking.eval import _act
 from skill_library.tracking.goal import align_reference, yaw_quat
 from skill_library.tracking.task import rows
 
-from .skill import SceneInteractionSkill, SeatSchedule, _runs, has_pose_run, pose_frame
+from .skill import SceneInteractionSkill, SeatSchedule, has_pose_run, pose_frame
 
 SEAT_RADIUS = 0.10  # m, pelvis to the seat's rest point, horizontally
 SIT_SECONDS = 1.0  # s on the seat without a break
@@ -71,7 +72,7 @@ def sitting_success(distance, pelvis_z, seat_top: float, dt: float, faulted=None
     ``sat``, ``stood``, ``fell`` and ``seated_seconds`` (the longest on-seat run), as the module doc says."""
     distance, z = np.asarray(distance, dtype=np.float64), np.asarray(pelvis_z, dtype=np.float64)
     on = (distance <= radius) & (z > seat_top)
-    runs = _runs(on)
+    runs = true_runs(on)
     longest = max((b - a for a, b in runs), default=0)
     need = hold / dt - 1e-6
     first = next((b for a, b in runs if b - a >= need), None)  # the end of the first long-enough run

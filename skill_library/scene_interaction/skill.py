@@ -31,6 +31,7 @@ import torch
 from torch import Tensor
 
 from hetskills_runtime.character import rotations as R
+from hetskills_runtime.motion.scene_fit import true_runs
 from hetskills_runtime.motion.library import Manifest, MotionLibrary, MotionState
 from hetskills_runtime.program.models import SceneInteractionUnit
 from hetskills_runtime.sim.observations import PROPRIO_DIM, proprioception
@@ -48,12 +49,6 @@ __all__ = ["SceneInteractionSkill", "SeatSchedule", "pose_frame", "surface"]
 POSE_KIND = {"turn": "chair", "sit": "chair", "stand": "chair", "lie": "platform"}
 STEP_AWAY_SECONDS = 0.5  # turn / stand: this long before / after the seated run
 RAMP_SECONDS = SceneInteractionTaskConfig.seat_ramp_seconds  # the seat lift's ramp, as in training
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """[start, end) of each run of True."""
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
 
 
 def _pose_mask(library: MotionLibrary, index: int, lying: bool) -> np.ndarray | None:
@@ -82,7 +77,7 @@ def pose_frame(library: MotionLibrary, index: int, pose: str) -> int:
     """The frame of clip ``index`` that stands for the named ``pose`` (see the module doc)."""
     clip = library.clips[index]
     mask = _pose_mask(library, index, pose == "lie")
-    runs = _runs(np.asarray(mask, dtype=bool)) if mask is not None else []
+    runs = true_runs(np.asarray(mask, dtype=bool)) if mask is not None else []
     if not runs:
         raise ValueError(f"clip {library.ids[index]!r} has no {'lying' if pose == 'lie' else 'seated'} frames for the pose {pose!r}")
     (a, b), away, last = runs[0], round(STEP_AWAY_SECONDS * clip.fps), clip.num_frames - 1

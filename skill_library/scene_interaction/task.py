@@ -36,7 +36,6 @@ like some clip's; only the chair's height relative to the clip's motion is new, 
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -47,6 +46,7 @@ from torch import Tensor
 from hetskills_runtime.env.batched import BatchedEnv, EnvConfig
 from hetskills_runtime.env.task import EpisodeStart
 from hetskills_runtime.motion.library import Manifest, MotionLibrary, MotionState
+from hetskills_runtime.motion.scene_fit import true_runs
 from hetskills_runtime.sim.observations import PROPRIO_DIM
 from skill_library.inbetweening.task import InbetweeningTask, InbetweeningTaskConfig, _proprio
 from skill_library.tracking.rewards import DEFAULT_SCALES, TrackingRewardConfig
@@ -117,8 +117,7 @@ def seated_weight(seated: np.ndarray, ramp_frames: float) -> np.ndarray:
 def stand_up_frames(seated: np.ndarray) -> list[int]:
     """The frames at which a clip stands up: the first frame after each run of ``seated`` frames that is not the clip's end."""
     seated = np.asarray(seated, dtype=bool)
-    edges = np.flatnonzero(seated[:-1] & ~seated[1:]) + 1
-    return [int(f) for f in edges]
+    return [end for _, end in true_runs(seated) if end < len(seated)]
 
 
 def lifted(state: MotionState, dz: Tensor, dz_rate: Tensor | None = None) -> MotionState:
